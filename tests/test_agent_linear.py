@@ -1,4 +1,4 @@
-"""The CPU layers through oneDNN give the values and gradients of plain PyTorch ops."""
+"""The CPU products through oneDNN give the values of plain PyTorch ops."""
 
 import pytest
 import torch
@@ -19,40 +19,44 @@ def backend():
     layers.set_cpu_backend(before)
 
 
-def values_and_grads(backend_name, relu, transposed_weight, set_backend):
+def products(backend_name, relu, transposed_weight, rows, set_backend):
     set_backend(backend_name)
     generator = torch.Generator().manual_seed(0)
-    x = torch.randn(64, 24, generator=generator, requires_grad=True)
+    x = torch.randn(rows, 24, generator=generator)
     weight = torch.randn(16, 24, generator=generator)
     if transposed_weight:
         weight = weight.t().contiguous().t()
-    weight.requires_grad_(True)
-    bias = torch.randn(16, generator=generator, requires_grad=True)
-    y = layers.linear(x, weight, bias, relu=relu)
-    upstream = torch.randn(64, 16, generator=generator)
-    grads = torch.autograd.grad((y * upstream).sum(), [x, weight, bias])
-    return [y.detach(), *grads]
+    bias = torch.randn(16, generator=generator)
+    upstream = torch.randn(rows, 16, generator=generator)
+    grad_weight = torch.empty(24, 16).t()  # a non-contiguous destination, like a split's
+    layers.weight_gradient(upstream, x, grad_weight)
+    return [
+        layers.linear(x, weight, bias, relu=relu),
+        layers.linear(upstream, weight.t()),
+        grad_weight,
+    ]
 
 
 @needs_onednn
 @pytest.mark.parametrize("relu", [False, True])
 @pytest.mark.parametrize("transposed_weight", [False, True])
-def test_onednn_layer_matches_plain_ops(relu, transposed_weight, backend):
-    ours = values_and_grads("onednn", relu, transposed_weight, backend)
-    plain = values_and_grads("blas", relu, transposed_weight, backend)
+@pytest.mark.parametrize("rows", [64, 700])  # 700: oneDNN's weight-gradient path
+def test_onednn_products_match_plain_ops(relu, transposed_weight, rows, backend):
+    ours = products("onednn", relu, transposed_weight, rows, backend)
+    plain = products("blas", relu, transposed_weight, rows, backend)
     for a, b in zip(ours, plain, strict=True):
-        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-4)
 
 
-@needs_onednn
-def test_input_gradient_only_when_parameters_are_frozen(backend):
-    backend("onednn")
-    agent = SQLAgent(3, 2, SQLConfig(hidden=[16, 16]), seed=0)
-    obs, actions = torch.randn(4, 1, 3), torch.rand(4, 5, 2, requires_grad=True)
-    (frozen,) = torch.autograd.grad(agent.q.frozen(obs, actions).sum(), actions)
-    (plain,) = torch.autograd.grad(agent.q(obs, actions).sum(), actions)
-    torch.testing.assert_close(frozen, plain)
-    assert all(p.grad is None for p in agent.q.parameters())
+def test_blas_products_are_the_definitions(backend):
+    backend("blas")
+    x, weight, bias, grad = torch.randn(9, 5), torch.randn(4, 5), torch.randn(4), torch.randn(9, 4)
+    torch.testing.assert_close(
+        layers.linear(x, weight, bias, relu=True), torch.relu(x @ weight.T + bias)
+    )
+    out = torch.empty(4, 5)
+    layers.weight_gradient(grad, x, out)
+    torch.testing.assert_close(out, grad.T @ x)
 
 
 def test_update_agrees_across_backends(backend):

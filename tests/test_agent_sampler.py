@@ -21,6 +21,16 @@ def bimodal_energy(obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
     return torch.logsumexp(-0.5 * ((actions[..., :1] - MODES) / WIDTH) ** 2, dim=-1)
 
 
+def gradient_of(energy):
+    """grad_a energy(obs, a), by autograd: the `energy_gradient` that `sampler_step` takes."""
+
+    def gradient(obs, actions):
+        actions = actions.detach().requires_grad_(True)
+        return torch.autograd.grad(energy(obs, actions).sum(), actions)[0]
+
+    return gradient
+
+
 def exact_bin_probabilities(edges: np.ndarray, alpha: float) -> np.ndarray:
     fine = np.linspace(-1, 1, 40001)
     energy = bimodal_energy(None, torch.as_tensor(fine)[:, None]).numpy()
@@ -36,7 +46,7 @@ def train_sampler(alpha: float, seed: int, steps: int = 2000) -> np.ndarray:
     agent = SQLAgent(obs_dim=1, act_dim=1, config=config, seed=seed)
     obs = torch.zeros(64, 1)
     for _ in range(steps):
-        agent.sampler_step(obs, lambda o, a: alpha * bimodal_energy(o, a))
+        agent.sampler_step(obs, gradient_of(lambda o, a: alpha * bimodal_energy(o, a)))
     return agent.sample_actions(torch.zeros(200, 1), 100).reshape(-1).numpy()
 
 
@@ -64,7 +74,7 @@ def test_temperature_sharpens_the_policy():
         config = SQLConfig(hidden=[64, 64], sampler_lr=3e-3, alpha=alpha, svgd_particles=32)
         agent = SQLAgent(obs_dim=1, act_dim=1, config=config, seed=0)
         for _ in range(1000):
-            agent.sampler_step(torch.zeros(64, 1), unimodal)
+            agent.sampler_step(torch.zeros(64, 1), gradient_of(unimodal))
         samples = agent.sample_actions(torch.zeros(100, 1), 100).reshape(-1).numpy()
         assert abs(samples.mean() - 0.2) < 0.05
         stds[alpha] = samples.std()

@@ -75,9 +75,11 @@ def test_fixed_seed_gives_identical_losses():
 def test_q_update_does_not_touch_the_sampler_and_svgd_does_not_touch_q():
     agent = SQLAgent(3, 2, SQLConfig(), seed=0)
     q_before = [p.clone() for p in agent.q.parameters()]
-    agent.sampler_step(torch.zeros(4, 3), agent.q)
+    sampler_before = [p.clone() for p in agent.sampler.parameters()]
+    agent.sampler_step(torch.zeros(4, 3), agent.q.action_gradient)
     assert all(torch.equal(a, p) for a, p in zip(q_before, agent.q.parameters()))
-    assert all(p.grad is None for p in agent.q.parameters())
+    assert torch.count_nonzero(agent.q_flat.grad) == 0
+    assert not all(torch.equal(a, p) for a, p in zip(sampler_before, agent.sampler.parameters()))
 
 
 def test_state_round_trip_resumes_exactly():

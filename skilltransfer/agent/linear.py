@@ -1,14 +1,22 @@
-"""Dense layers y = x W^T + b (optionally ReLU) with the CPU's fastest fp32 matrix product.
+"""The matrix products of the networks' layers, with the CPU's fastest fp32 kernels.
 
-Why. PyTorch's CPU `mm`/`addmm` call MKL's sgemm. On the AMD EPYC (Zen 5) machine of
-docs/performance.md MKL runs a generic path at ~95 GFLOP/s per core, while oneDNN, which
-PyTorch also ships (`torch.backends.mkldnn`), runs its AVX-512 kernels at ~205 GFLOP/s for the
-same fp32 products (same IEEE fp32 arithmetic: the error against a float64 reference is the
-same). So on the CPU, the forward product and the input gradient go through oneDNN's
-`mkldnn::_linear_pointwise` (the op PyTorch's own compiler uses for CPU linear layers), with
-the ReLU fused into it. The weight gradient, a reduction over the rows into a small 128 x 128
-result, stays with `torch.mm`: oneDNN does not split that reduction across threads, and MKL
-with two threads was faster there.
+Two products serve every layer (`skilltransfer.agent.networks` writes the backward pass by
+hand from them):
+
+    linear(x, W, b)          y = [relu](x W^T + b)       forward, and input gradients g W
+    weight_gradient(g, x)    dW = g^T x                  weight gradients
+
+Why not just `torch.mm`. PyTorch's CPU `mm`/`addmm` call MKL's sgemm. On the AMD EPYC (Zen 5)
+machine of docs/performance.md MKL runs a generic path at ~95 GFLOP/s per core, while oneDNN,
+which PyTorch also ships (`torch.backends.mkldnn`), runs its AVX-512 kernels at ~205 GFLOP/s for
+the same fp32 products (same IEEE fp32 arithmetic: the error against a float64 reference is the
+same). So on the CPU both products go through oneDNN's `mkldnn::_linear_pointwise` (the op
+PyTorch's own compiler uses for CPU linear layers), with the ReLU fused into the forward one.
+
+oneDNN wants its source rows contiguous. For the weight gradient that source is g^T, a reduction
+over the rows: with g^T copied to contiguous memory first, oneDNN computes g^T x in 165 us for
+1024 rows against MKL's 376 us on g^T as a view (one thread; 95 vs 200 us with two). Below 512
+rows the copy does not pay and `torch.mm` does the product.
 
 `_linear_pointwise` is an internal op: `cpu_backend()` checks it exists and agrees with
 `torch.addmm` on a small product before using it, and `set_cpu_backend("blas")` switches back
@@ -22,6 +30,7 @@ import torch
 
 _BACKENDS = ("onednn", "blas")
 _backend: str | None = None  # resolved on first use
+_MIN_ROWS_ONEDNN_WEIGHT_GRADIENT = 512
 
 
 def _onednn_works() -> bool:
@@ -63,50 +72,38 @@ def set_cpu_backend(name: str) -> None:
     _backend = name
 
 
-def _onednn(x, weight, bias, relu: bool) -> torch.Tensor:
-    return torch.ops.mkldnn._linear_pointwise(x, weight, bias, "relu" if relu else "none", [], "")
-
-
-class _OneDNNLinear(torch.autograd.Function):
-    """y = [relu](x W^T + b); backward: grad_x = g W (oneDNN), grad_W = g^T x (torch.mm)."""
-
-    @staticmethod
-    def forward(ctx, x, weight, bias, relu: bool):
-        y = _onednn(x, weight, bias, relu)
-        ctx.relu = relu
-        ctx.save_for_backward(x, weight, y if relu else None)
-        return y
-
-    @staticmethod
-    def backward(ctx, grad):
-        x, weight, y = ctx.saved_tensors
-        if ctx.relu:
-            grad = torch.ops.aten.threshold_backward(grad, y, 0)
-        need_x, need_weight, need_bias, _ = ctx.needs_input_grad
-        grad_x = _onednn(grad, weight.t(), None, False) if need_x else None
-        grad_weight = grad.t().mm(x) if need_weight else None
-        grad_bias = grad.sum(0) if need_bias else None
-        return grad_x, grad_weight, grad_bias, None
+def _onednn_ok(x: torch.Tensor, weight: torch.Tensor) -> bool:
+    """oneDNN gets only weights that are contiguous or transposed-contiguous: for another
+    layout (a column slice of the first layer's weight) it rebuilds its kernel on every call
+    (~8 ms)."""
+    return (
+        x.device.type == "cpu"
+        and cpu_backend() == "onednn"
+        and (weight.is_contiguous() or weight.t().is_contiguous())
+    )
 
 
 def linear(
     x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None = None, relu: bool = False
 ) -> torch.Tensor:
-    """[relu](x @ weight^T + bias) for a 2-D x; weight may be a strided view (a split).
+    """[relu](x @ weight^T + bias) for a 2-D x; weight may be a strided view (a split or W^T).
 
-    oneDNN gets only weights that are contiguous or transposed-contiguous: for another layout
-    (a column slice of the first layer's weight) it rebuilds its kernel on every call (~8 ms).
+    No autograd: the networks' gradients are written by hand from this and `weight_gradient`.
     """
-    if (
-        x.device.type == "cpu"
-        and cpu_backend() == "onednn"
-        and (weight.is_contiguous() or weight.t().is_contiguous())
-    ):
-        tracked = torch.is_grad_enabled() and (
-            x.requires_grad or weight.requires_grad or (bias is not None and bias.requires_grad)
+    if _onednn_ok(x, weight):
+        return torch.ops.mkldnn._linear_pointwise(
+            x, weight, bias, "relu" if relu else "none", [], ""
         )
-        if tracked:
-            return _OneDNNLinear.apply(x, weight, bias, relu)
-        return _onednn(x, weight, bias, relu)
     out = x @ weight.t() if bias is None else torch.addmm(bias, x, weight.t())
     return torch.relu_(out) if relu else out
+
+
+def weight_gradient(grad: torch.Tensor, x: torch.Tensor, out: torch.Tensor) -> None:
+    """out = grad^T @ x: the gradient of a layer's weight from its output gradient (R, O) and
+    input (R, I), written into `out` (O, I), which may be a view (of a flat gradient vector)."""
+    if grad.shape[0] >= _MIN_ROWS_ONEDNN_WEIGHT_GRADIENT and _onednn_ok(x, x.t()):
+        out.copy_(linear(grad.t().contiguous(), x.t()))
+    elif out.is_contiguous():
+        torch.mm(grad.t(), x, out=out)
+    else:
+        out.copy_(grad.t() @ x)

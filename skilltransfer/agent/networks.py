@@ -1,31 +1,46 @@
-"""The two networks of Soft Q-Learning: the soft Q function and the sampling network.
+"""The two networks of Soft Q-Learning, with their backward passes written by hand.
 
-Both read a state together with a second input (an action for Q, a noise vector for the
+Both are ReLU MLPs over a state and a second input (an action for Q, a noise vector for the
 sampler), usually with the state shared by many second inputs: K value particles or M SVGD
 particles per state. The first layer is therefore applied in two parts,
 
     W [s, x] + b = W_s s + (W_x x + b),
 
 each part at its own shape, and the parts are broadcast-added. This is the same affine map as
-concatenating [s, x] (the parameters are the usual single `nn.Linear`, so checkpoints are
-unchanged), but it never materialises the repeated states: the state part is computed once per
-state instead of once per particle, and the K uniform actions of the soft value, shared by the
-whole batch, go through the first layer K times instead of B * K times.
+concatenating [s, x] (the parameters are the usual `nn.Linear`s, so checkpoints are unchanged),
+but it never materialises the repeated states: the state part is computed once per state
+instead of once per particle, and the K uniform actions of the soft value, shared by the whole
+batch, go through the first layer K times instead of B * K times.
+
+Why no autograd. An update needs three backward passes of known shape: Q's parameter gradients
+(the TD loss), Q's gradient with respect to the actions (the SVGD driving term, no parameter
+gradients) and the sampler's parameter gradients (the SVGD vector-Jacobian product). Written out
+they are a few products each (`Trace.backward`); autograd's graph, its per-node dispatch and
+`AccumulateGrad` cost more than these small products on a CPU (docs/performance.md), and the
+hand-written pass writes the gradients straight into the optimiser's flat gradient vector.
+With h_l = relu(z_l), z_l = h_{l-1} W_l^T + b_l and g_l = dL/dz_l:
+
+    dL/dW_l = g_l^T h_{l-1},   dL/db_l = sum_rows g_l,   g_{l-1} = (g_l W_l) * [h_{l-1} > 0]
+
+`tests/test_agent_networks.py` checks every gradient against autograd on the plain formulation.
+The parameters therefore never require grad.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import nn
 
-from skilltransfer.agent.linear import linear
+from skilltransfer.agent.linear import linear, weight_gradient
 
 
 def mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
-    """Fully connected ReLU network; the last layer is linear."""
+    """Fully connected ReLU network; the last layer is linear. (The layout of the parameters;
+    `_PairMLP` runs it.)"""
     layers: list[nn.Module] = []
     for width in hidden:
         layers += [nn.Linear(in_dim, width), nn.ReLU()]
@@ -34,11 +49,70 @@ def mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+@dataclass
+class Trace:
+    """What a forward pass keeps for its backward pass."""
+
+    net: _PairMLP
+    obs: torch.Tensor  # (..., obs_dim), as given
+    other: torch.Tensor  # (..., other_dim), as given
+    hidden: list[torch.Tensor]  # each hidden layer's output h_l, as 2-D rows
+    lead: torch.Size  # the broadcast leading shape of the output
+
+    def backward(
+        self,
+        grad_out: torch.Tensor,
+        grads: Sequence[torch.Tensor] | None = None,
+        other_grad: bool = True,
+    ) -> torch.Tensor | None:
+        """Back-propagate dL/d(output before any squashing), shape (*lead, out_dim).
+
+        grads: where to write dL/d(parameter), in `parameters()` order (views of a flat
+        gradient vector); None skips every parameter gradient. Returns dL/d(other), shaped
+        like the broadcast `other`, if `other_grad`.
+        """
+        layers = self.net.layers()
+        g = grad_out.reshape(-1, grad_out.shape[-1])  # g_{L+1}, one row per output row
+        for index in range(len(layers) - 1, 0, -1):  # all layers but the first
+            weight, _ = layers[index]
+            h = self.hidden[index - 1]  # this layer's input, the previous layer's output
+            if grads is not None:
+                # dL/dW_l = g_l^T h_{l-1},  dL/db_l = sum_rows g_l
+                weight_gradient(g, h, grads[2 * index])
+                torch.sum(g, 0, out=grads[2 * index + 1])
+            # g_{l-1} = (g_l W_l) * [h_{l-1} > 0]
+            g = torch.ops.aten.threshold_backward(linear(g, weight.t()), h, 0)
+        return self._first_layer_backward(g, grads, other_grad)
+
+    def _first_layer_backward(
+        self, g: torch.Tensor, grads: Sequence[torch.Tensor] | None, other_grad: bool
+    ) -> torch.Tensor | None:
+        obs_dim = self.net.obs_dim
+        weight, _ = self.net.layers()[0]
+        weight_other = weight[:, obs_dim:]
+        other = self.other.expand(*self.lead, self.other.shape[-1]).reshape(
+            -1, self.other.shape[-1]
+        )
+        if grads is not None:
+            grad_weight, grad_bias = grads[0], grads[1]
+            # The state part's rows are shared: sum g over the particles of each state first.
+            width = g.shape[-1]
+            g_obs = g.view(*self.lead, width).sum_to_size(*self.obs.shape[:-1], width)
+            obs = self.obs.reshape(-1, obs_dim)
+            weight_gradient(g_obs.reshape(-1, width), obs, grad_weight[:, :obs_dim])
+            weight_gradient(g, other, grad_weight[:, obs_dim:])
+            torch.sum(g, 0, out=grad_bias)
+        if not other_grad:
+            return None
+        # dL/d(other) = g_1 W_x
+        return (g @ weight_other).view(*self.lead, -1)
+
+
 class _PairMLP(nn.Module):
     """An `mlp` over [state, other] whose first layer is split as in the module docstring.
 
-    The ReLUs run in place on fresh activations (no extra buffer; autograd's ReLU backward
-    needs only the output, and the preceding affine maps do not need theirs).
+    The forward pass needs no grad mode: the parameters do not require grad, and the layers'
+    products (`linear`) record nothing.
     """
 
     def __init__(self, obs_dim: int, other_dim: int, hidden: Sequence[int], out_dim: int) -> None:
@@ -46,36 +120,36 @@ class _PairMLP(nn.Module):
         if not hidden:
             raise ValueError("the networks need at least one hidden layer")
         self.obs_dim = obs_dim
-        self.net = mlp(obs_dim + other_dim, hidden, out_dim)
+        self.net = mlp(obs_dim + other_dim, hidden, out_dim).requires_grad_(False)
         self.linears: list[nn.Linear] = [m for m in self.net if isinstance(m, nn.Linear)]
 
-    def body(self, obs: torch.Tensor, other: torch.Tensor, frozen: bool = False) -> torch.Tensor:
-        """Output before any squashing, for broadcastable leading shapes of obs and other.
+    def layers(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """(weight, bias) of each layer, first to last."""
+        return [(m.weight, m.bias) for m in self.linears]
 
-        frozen: use the parameters as constants (detached), for gradients with respect to the
-        inputs only: no parameter gradient is then computed, not even one that is thrown away.
-        """
-        layers = [(m.weight, m.bias) for m in self.linears]
-        if frozen:
-            layers = [(w.detach(), b.detach()) for w, b in layers]
-        (weight, bias), rest = layers[0], layers[1:]
+    def body(self, obs: torch.Tensor, other: torch.Tensor) -> torch.Tensor:
+        """Output before any squashing, for broadcastable leading shapes of obs and other."""
+        return self.traced(obs, other)[0]
+
+    def traced(self, obs: torch.Tensor, other: torch.Tensor) -> tuple[torch.Tensor, Trace]:
+        """`body`, and the `Trace` its backward pass needs."""
+        (weight, bias), *rest = self.layers()
+        lead = torch.broadcast_shapes(obs.shape[:-1], other.shape[:-1])
         if obs.shape[:-1] == other.shape[:-1]:
             # One row per state: nothing to share, and one product has fewer ops than two.
-            h = _linear(torch.cat([obs, other], -1), weight, bias, relu=True)
+            x = torch.cat([obs, other], -1).reshape(-1, weight.shape[1])
+            h = linear(x, weight, bias, relu=True)
         else:
-            weight_obs, weight_other = weight.split(
-                [self.obs_dim, weight.shape[1] - self.obs_dim], 1
-            )
-            h = torch.relu_(_linear(obs, weight_obs) + _linear(other, weight_other, bias))
-        lead = h.shape[:-1]
-        # The remaining layers on 2-D rows, each a fresh tensor with its ReLU fused or in place
-        # (an in-place ReLU on the view that `F.linear` returns for 3-D inputs would make
-        # autograd rebuild the base tensor: CopySlices + AsStrided backward, ~0.3 ms/update).
-        h = h.reshape(-1, h.shape[-1])
+            weight_obs, weight_other = weight[:, : self.obs_dim], weight[:, self.obs_dim :]
+            h_obs = _rows(obs, weight_obs)
+            h_other = _rows(other, weight_other, bias)
+            h = torch.add(h_obs, h_other).relu_().view(-1, weight.shape[0])
+        hidden = [h]
         for weight, bias in rest[:-1]:
-            h = linear(h, weight, bias, relu=True)
+            hidden.append(linear(hidden[-1], weight, bias, relu=True))
         weight, bias = rest[-1]
-        return linear(h, weight, bias).view(*lead, -1)
+        out = linear(hidden[-1], weight, bias).view(*lead, -1)
+        return out, Trace(self, obs, other, hidden, lead)
 
     def numpy_views(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """(weight, bias) of each layer as NumPy arrays sharing the parameters' memory (CPU).
@@ -84,19 +158,17 @@ class _PairMLP(nn.Module):
         copies, `load_state_dict`), so the views stay current; `SQLAgent` still rebuilds them
         if a parameter's storage ever changes.
         """
-        return [(m.weight.detach().numpy(), m.bias.detach().numpy()) for m in self.linears]
+        return [(w.numpy(), b.numpy()) for w, b in self.layers()]
 
 
-def _linear(
-    x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None = None, relu: bool = False
-) -> torch.Tensor:
+def _rows(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None = None) -> torch.Tensor:
     """`linear` over the last axis, as one 2-D product whatever x's leading shape.
 
     (`F.linear` on a 3-D input that is not contiguous, as replay batches are, being column
     views of the packed table, becomes a batched matmul over a broadcast weight: ~4x slower.)
     """
     rows = x.reshape(-1, x.shape[-1])  # a view for replay columns: no copy
-    return linear(rows, weight, bias, relu).view(*x.shape[:-1], weight.shape[0])
+    return linear(rows, weight, bias).view(*x.shape[:-1], weight.shape[0])
 
 
 class QNetwork(_PairMLP):
@@ -108,9 +180,10 @@ class QNetwork(_PairMLP):
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.body(obs, action).squeeze(-1)
 
-    def frozen(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """Q(s, a) with the parameters as constants: for grad_a Q (the SVGD driving term)."""
-        return self.body(obs, action, frozen=True).squeeze(-1)
+    def action_gradient(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """grad_a Q(s, a), shaped like the broadcast actions (the SVGD driving term)."""
+        out, trace = self.traced(obs, action)
+        return trace.backward(torch.ones_like(out))
 
 
 class Sampler(_PairMLP):
@@ -126,4 +199,4 @@ class Sampler(_PairMLP):
         self.act_dim = act_dim
 
     def forward(self, obs: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.body(obs, noise))
+        return torch.tanh_(self.body(obs, noise))

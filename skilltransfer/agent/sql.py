@@ -16,8 +16,11 @@ No density of the pre-tanh variable is ever used, so the log(1 - a^2) Jacobian t
 reference codes add to log p has no place here. `tests/test_agent_sampler.py` proves the
 formulation: the sampler trained on a fixed bimodal energy matches exp(E / alpha) on A.
 
-The agent knows tensors only: it takes batches and returns losses, and saves/loads its state as
-flat dicts of tensors plus JSON-able extras.
+Gradients are written by hand (`skilltransfer.agent.networks`: three backward passes of known
+shape, each a few products; the losses below name the gradient each one feeds), and each
+network's parameters live in one flat vector that a single Adam step updates
+(`skilltransfer.agent.optim`). The agent knows tensors only: it takes batches and returns
+losses, and saves/loads its state as flat dicts of tensors plus JSON-able extras.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import torch
 from skilltransfer.agent.allocator import keep_freed_memory
 from skilltransfer.agent.kernel import svgd_direction
 from skilltransfer.agent.networks import QNetwork, Sampler
+from skilltransfer.agent.optim import Adam, FlatParameters
 
 
 @dataclass
@@ -88,10 +92,13 @@ class SQLAgent:
             keep_freed_memory()  # no page faults on the update's activations (allocator.py)
         torch.manual_seed(seed)  # network initialisation
         self.q = QNetwork(obs_dim, act_dim, config.hidden).to(self.device)
-        self.q_target = copy.deepcopy(self.q).requires_grad_(False)
+        self.q_target = copy.deepcopy(self.q)
         self.sampler = Sampler(obs_dim, act_dim, config.hidden).to(self.device)
-        self.q_optim = _adam(self.q.parameters(), config.q_lr)
-        self.sampler_optim = _adam(self.sampler.parameters(), config.sampler_lr)
+        self.q_flat, self.q_target_flat, self.sampler_flat = (
+            FlatParameters(net) for net in (self.q, self.q_target, self.sampler)
+        )
+        self.q_optim = Adam(self.q_flat, config.q_lr)
+        self.sampler_optim = Adam(self.sampler_flat, config.sampler_lr)
         # One generator for all of the agent's noise, so a seed fixes every loss.
         self.generator = torch.Generator(self.device).manual_seed(seed)
         self.updates = 0
@@ -100,9 +107,10 @@ class SQLAgent:
             raise ValueError("kernel_update_ratio leaves no updated particles")
         # Noise buffers, refilled in place by every update (the same draws as torch.rand /
         # torch.randn of these shapes, so preallocating leaves the random stream unchanged).
+        # The SVGD noise is particle-major, (M, B, d): each particle's rows are contiguous.
         self._uniform_buf = torch.empty(config.value_particles, act_dim, device=self.device)
         self._noise_buf = torch.empty(
-            config.batch_size, config.svgd_particles, act_dim, device=self.device
+            config.svgd_particles, config.batch_size, act_dim, device=self.device
         )
         # Acting input [obs, xi], preallocated. On the CPU the sampler's forward pass for one
         # state runs in NumPy on views of its parameters: a 1-row MLP is ~10 small calls, and
@@ -164,8 +172,8 @@ class SQLAgent:
     @torch.inference_mode()
     def sample_actions(self, obs: torch.Tensor, num: int) -> torch.Tensor:
         """`num` stochastic actions per observation: (B, obs_dim) -> (B, num, act_dim)."""
-        noise = self._noise(obs.shape[0], num)
-        return self.sampler(obs.unsqueeze(1), noise)
+        noise = self._noise(num, obs.shape[0])
+        return self.sampler(obs, noise).transpose(0, 1)
 
     # Learning ----------------------------------------------------------------------------
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -177,68 +185,69 @@ class SQLAgent:
         cfg = self.config
         obs, action = batch["obs"], batch["action"]
 
-        # Q: y = reward_scale * r + gamma * discount * V(s'), loss 0.5 (Q(s, a) - y)^2
-        with torch.no_grad():
-            uniform = self._uniform(cfg.value_particles)  # (K, d), shared by the batch
-            q_next = self.q_target(batch["next_obs"].unsqueeze(1), uniform)  # (B, K)
-            v_next = soft_value(q_next, cfg.alpha, self.act_dim)
-            target = cfg.reward_scale * batch["reward"] + cfg.gamma * batch["discount"] * v_next
-        q_pred = self.q(obs, action)
-        q_loss = 0.5 * (q_pred - target).pow(2).mean()
-        self.q_optim.zero_grad(set_to_none=True)
-        q_loss.backward()
+        # Q: y = reward_scale * r + gamma * discount * V(s'), loss L = 0.5 mean_B (Q(s, a) - y)^2
+        uniform = self._uniform(cfg.value_particles)  # (K, d), shared by the batch
+        q_next = self.q_target(batch["next_obs"].unsqueeze(1), uniform)  # (B, K)
+        v_next = soft_value(q_next, cfg.alpha, self.act_dim)
+        target = cfg.reward_scale * batch["reward"] + cfg.gamma * batch["discount"] * v_next
+        q_pred, trace = self.q.traced(obs, action)  # (B, 1)
+        td_error = q_pred.squeeze(-1) - target
+        q_loss = 0.5 * td_error.square().mean()
+        # dL/dQ = (Q - y) / B, back through Q into its parameters' gradients
+        trace.backward((td_error / obs.shape[0]).unsqueeze(-1), self.q_flat.grads, False)
         self.q_optim.step()
 
-        phi = self.sampler_step(obs, self.q.frozen)  # grad_a Q only: no parameter grads
+        phi = self.sampler_step(obs, self.q.action_gradient)  # the Q just updated
 
         self.updates += 1
         self._update_target()
         return {
-            "q_loss": q_loss.detach(),
-            "q_mean": q_pred.detach().mean(),
+            "q_loss": q_loss,
+            "q_mean": q_pred.mean(),
             "v_next": v_next.mean(),
             "svgd_norm": phi.norm(dim=-1).mean(),
         }
 
-    def sampler_step(self, obs: torch.Tensor, energy) -> torch.Tensor:
-        """One amortised SVGD step of the sampler towards exp(energy(s, a) / alpha) on the box.
+    def sampler_step(self, obs: torch.Tensor, energy_gradient) -> torch.Tensor:
+        """One amortised SVGD step of the sampler towards exp(E(s, a) / alpha) on the box.
 
-        `energy(obs, actions)` is Q(s, a) (any callable, so tests can use a known energy).
-        The updated particles move along phi(y); the sampler's parameters get the
+        `energy_gradient(obs, actions)` is grad_a E(s, a) for obs (B, obs_dim) and actions
+        (F, B, d) (Q's `action_gradient`; any callable, so tests can use a known energy). The
+        updated particles y move along phi(y); the sampler's parameters get the
         vector-Jacobian product -(d y / d params)^T phi, averaged over states (so Adam ascends).
-        Returns phi, detached.
+        Returns phi, (B, U, d).
         """
         cfg = self.config
-        obs = obs.unsqueeze(1)
-        noise = self._noise(obs.shape[0], cfg.svgd_particles)
-        with torch.no_grad():  # fixed particles only steer: no backward pass through them
-            fixed = self.sampler(obs, noise[:, : self.num_fixed])
-        fixed.requires_grad_(True)
-        updated = self.sampler(obs, noise[:, self.num_fixed :])
-        # grad_x Q(s, x) at the fixed particles, without touching Q's parameter gradients
-        (grad_q,) = torch.autograd.grad(energy(obs, fixed).sum(), fixed)
-        phi = svgd_direction(fixed.detach(), grad_q, updated.detach(), cfg.alpha)
-        self.sampler_optim.zero_grad(set_to_none=True)
-        updated.backward(gradient=-phi / obs.shape[0])
+        batch = obs.shape[0]
+        noise = self._noise(cfg.svgd_particles, batch)  # (M, B, d)
+        # Fixed particles only steer: no backward pass through them.
+        fixed = self.sampler(obs, noise[: self.num_fixed])  # (F, B, d)
+        updated_pre, trace = self.sampler.traced(obs, noise[self.num_fixed :])  # (U, B, d)
+        updated = torch.tanh(updated_pre)
+        grad_q = energy_gradient(obs, fixed)  # grad_x Q(s, x) at the fixed particles
+        # phi(y) = mean_x [k(x, y) grad_x Q(s, x) + alpha grad_x k(x, y)]   (state-major views)
+        phi = svgd_direction(
+            fixed.transpose(0, 1), grad_q.transpose(0, 1), updated.transpose(0, 1), cfg.alpha
+        )
+        # Loss -mean_B <phi, y> with phi constant: dL/df = -(phi / B) * (1 - tanh(f)^2)
+        grad_pre = phi.transpose(0, 1) * (updated.square().sub_(1.0).div_(batch))
+        trace.backward(grad_pre, self.sampler_flat.grads, False)
         self.sampler_optim.step()
         return phi
 
     def _update_target(self) -> None:
         cfg = self.config
         if cfg.tau > 0:
-            with torch.no_grad():
-                torch._foreach_lerp_(
-                    list(self.q_target.parameters()), list(self.q.parameters()), cfg.tau
-                )
+            self.q_target_flat.data.lerp_(self.q_flat.data, cfg.tau)
         elif self.updates % cfg.target_update_interval == 0:
-            self.q_target.load_state_dict(self.q.state_dict())
+            self.q_target_flat.data.copy_(self.q_flat.data)
 
-    def _noise(self, batch: int, num: int) -> torch.Tensor:
-        """xi ~ N(0, I) of shape (batch, num, d), in the preallocated buffer when it fits."""
+    def _noise(self, num: int, batch: int) -> torch.Tensor:
+        """xi ~ N(0, I) of shape (num, batch, d), in the preallocated buffer when it fits."""
         buf = self._noise_buf
-        if buf.shape[0] >= batch and buf.shape[1] == num:
-            return buf[:batch].normal_(generator=self.generator)
-        return torch.randn(batch, num, self.act_dim, generator=self.generator, device=self.device)
+        if buf.shape[0] == num and buf.shape[1] == batch:
+            return buf.normal_(generator=self.generator)
+        return torch.randn(num, batch, self.act_dim, generator=self.generator, device=self.device)
 
     def _uniform(self, num: int) -> torch.Tensor:
         """(num, d) uniform on the box [-1, 1]^d."""
@@ -250,7 +259,7 @@ class SQLAgent:
     def modules(self) -> dict[str, torch.nn.Module]:
         return {"q": self.q, "q_target": self.q_target, "sampler": self.sampler}
 
-    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+    def optimizers(self) -> dict[str, Adam]:
         return {"q_optim": self.q_optim, "sampler_optim": self.sampler_optim}
 
     def state(self) -> tuple[dict[str, torch.Tensor], dict]:
@@ -296,19 +305,6 @@ class SQLAgent:
             optim.load_state_dict(
                 {"state": slots, "param_groups": (extra or {})["param_groups"][name]}
             )
-            _configure_adam(optim)  # a saved group carries the saving run's fused flag
         if {"q_optim", "sampler_optim"} <= set(parts) and extra is not None:
             self.updates = int(extra["updates"])
             self.generator.set_state(tensors["generator"])
-
-
-def _adam(params, lr: float) -> torch.optim.Adam:
-    """Adam with the fused kernel: one call per step for all parameters instead of about ten
-    small tensor operations per parameter (measured 41 vs 123 us per step on the CPU here)."""
-    return torch.optim.Adam(params, lr=lr, fused=True)
-
-
-def _configure_adam(optim: torch.optim.Optimizer) -> None:
-    """Keep the fused kernel after `load_state_dict`, which restores the saved groups' flags."""
-    for group in optim.param_groups:
-        group["fused"], group["foreach"] = True, None
