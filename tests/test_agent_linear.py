@@ -22,13 +22,13 @@ def backend():
 def products(backend_name, relu, transposed_weight, rows, set_backend):
     set_backend(backend_name)
     generator = torch.Generator().manual_seed(0)
-    x = torch.randn(rows, 24, generator=generator)
-    weight = torch.randn(16, 24, generator=generator)
+    x = torch.randn(rows, 64, generator=generator)
+    weight = torch.randn(128, 64, generator=generator)
     if transposed_weight:
         weight = weight.t().contiguous().t()
-    bias = torch.randn(16, generator=generator)
-    upstream = torch.randn(rows, 16, generator=generator)
-    grad_weight = torch.empty(24, 16).t()  # a non-contiguous destination, like a split's
+    bias = torch.randn(128, generator=generator)
+    upstream = torch.randn(rows, 128, generator=generator)
+    grad_weight = torch.empty(64, 128).t()  # a non-contiguous destination, like a split's
     layers.weight_gradient(upstream, x, grad_weight)
     return [
         layers.linear(x, weight, bias, relu=relu),
@@ -40,7 +40,8 @@ def products(backend_name, relu, transposed_weight, rows, set_backend):
 @needs_onednn
 @pytest.mark.parametrize("relu", [False, True])
 @pytest.mark.parametrize("transposed_weight", [False, True])
-@pytest.mark.parametrize("rows", [64, 700])  # 700: oneDNN's weight-gradient path
+# 64 rows: 2^19 multiply-adds, oneDNN's smallest products; 700: its weight-gradient path too
+@pytest.mark.parametrize("rows", [64, 700])
 def test_onednn_products_match_plain_ops(relu, transposed_weight, rows, backend):
     ours = products("onednn", relu, transposed_weight, rows, backend)
     plain = products("blas", relu, transposed_weight, rows, backend)

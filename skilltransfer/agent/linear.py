@@ -31,6 +31,7 @@ import torch
 _BACKENDS = ("onednn", "blas")
 _backend: str | None = None  # resolved on first use
 _MIN_ROWS_ONEDNN_WEIGHT_GRADIENT = 512
+_MIN_MACS_ONEDNN = 2**19
 
 
 def _onednn_works() -> bool:
@@ -73,13 +74,22 @@ def set_cpu_backend(name: str) -> None:
 
 
 def _onednn_ok(x: torch.Tensor, weight: torch.Tensor) -> bool:
-    """oneDNN gets only weights that are contiguous or transposed-contiguous: for another
-    layout (a column slice of the first layer's weight) it rebuilds its kernel on every call
-    (~8 ms)."""
+    """Whether oneDNN should do x @ weight^T.
+
+    * Only products of at least 2^19 multiply-adds: a oneDNN call costs ~20 us of fixed
+      overhead against ~5 us for `addmm`, so smaller ones are faster with MKL (measured, one
+      thread: (128, 23) x (23, 128) 23 vs 11 us, (2048, 128) x (128, 1) 24 vs 18 us; from
+      (128, 128) x (128, 128) on oneDNN wins: 39 vs 51 us, and (1024, 128) x (128, 6) 34 vs 79).
+    * Only weights that are contiguous or transposed-contiguous: for another layout (a column
+      slice of the first layer's weight) it rebuilds its kernel on every call (~8 ms).
+    """
+    rows, inputs = x.shape
+    outputs = weight.shape[0]
     return (
-        x.device.type == "cpu"
-        and cpu_backend() == "onednn"
-        and (weight.is_contiguous() or weight.t().is_contiguous())
+        rows * inputs * outputs >= _MIN_MACS_ONEDNN
+        and x.device.type == "cpu"
+        and (_backend or cpu_backend()) == "onednn"
+        and weight.stride() in ((inputs, 1), (1, outputs))  # contiguous or transposed-contiguous
     )
 
 
@@ -94,16 +104,17 @@ def linear(
         return torch.ops.mkldnn._linear_pointwise(
             x, weight, bias, "relu" if relu else "none", [], ""
         )
-    out = x @ weight.t() if bias is None else torch.addmm(bias, x, weight.t())
+    out = torch.mm(x, weight.t()) if bias is None else torch.addmm(bias, x, weight.t())
     return torch.relu_(out) if relu else out
 
 
 def weight_gradient(grad: torch.Tensor, x: torch.Tensor, out: torch.Tensor) -> None:
     """out = grad^T @ x: the gradient of a layer's weight from its output gradient (R, O) and
     input (R, I), written into `out` (O, I), which may be a view (of a flat gradient vector)."""
-    if grad.shape[0] >= _MIN_ROWS_ONEDNN_WEIGHT_GRADIENT and _onednn_ok(x, x.t()):
-        out.copy_(linear(grad.t().contiguous(), x.t()))
+    grad_t, x_t = grad.t(), x.t()
+    if grad.shape[0] >= _MIN_ROWS_ONEDNN_WEIGHT_GRADIENT and _onednn_ok(grad_t, x_t):
+        out.copy_(linear(grad_t.contiguous(), x_t))
     elif out.is_contiguous():
-        torch.mm(grad.t(), x, out=out)
+        torch.mm(grad_t, x, out=out)
     else:
-        out.copy_(grad.t() @ x)
+        out.copy_(torch.mm(grad_t, x))

@@ -84,6 +84,15 @@ class Trace:
             g = torch.ops.aten.threshold_backward(linear(g, weight.t()), h, 0)
         return self._first_layer_backward(g, grads, other_grad)
 
+    def particles(self, start: int) -> Trace:
+        """The trace of particles `start:` along the first leading axis (one that `other` has
+        and `obs` does not, as in the sampler's (M, B) particles), for a backward pass through
+        those particles only. Each particle's rows are contiguous, so these are views."""
+        count = self.lead[0]
+        hidden = [h.view(count, -1, h.shape[-1])[start:].flatten(0, 1) for h in self.hidden]
+        lead = torch.Size((count - start, *self.lead[1:]))
+        return Trace(self.net, self.obs, self.other[start:], hidden, lead)
+
     def _first_layer_backward(
         self, g: torch.Tensor, grads: Sequence[torch.Tensor] | None, other_grad: bool
     ) -> torch.Tensor | None:

@@ -220,10 +220,9 @@ class SQLAgent:
         cfg = self.config
         batch = obs.shape[0]
         noise = self._noise(cfg.svgd_particles, batch)  # (M, B, d)
-        # Fixed particles only steer: no backward pass through them.
-        fixed = self.sampler(obs, noise[: self.num_fixed])  # (F, B, d)
-        updated_pre, trace = self.sampler.traced(obs, noise[self.num_fixed :])  # (U, B, d)
-        updated = torch.tanh(updated_pre)
+        particles, trace = self.sampler.traced(obs, noise)  # all M particles in one pass
+        particles = torch.tanh_(particles)
+        fixed, updated = particles[: self.num_fixed], particles[self.num_fixed :]  # (F|U, B, d)
         grad_q = energy_gradient(obs, fixed)  # grad_x Q(s, x) at the fixed particles
         # phi(y) = mean_x [k(x, y) grad_x Q(s, x) + alpha grad_x k(x, y)]   (state-major views)
         phi = svgd_direction(
@@ -231,7 +230,8 @@ class SQLAgent:
         )
         # Loss -mean_B <phi, y> with phi constant: dL/df = -(phi / B) * (1 - tanh(f)^2)
         grad_pre = phi.transpose(0, 1) * (updated.square().sub_(1.0).div_(batch))
-        trace.backward(grad_pre, self.sampler_flat.grads, False)
+        # Fixed particles only steer: the backward pass runs through the updated ones alone.
+        trace.particles(self.num_fixed).backward(grad_pre, self.sampler_flat.grads, False)
         self.sampler_optim.step()
         return phi
 
