@@ -47,9 +47,40 @@ class NonFiniteError(RuntimeError):
     """Training produced a NaN or infinity; the message names the update step."""
 
 
+def free_cores(sample_s: float = 0.2) -> float:
+    """How many of this process's cores other processes left idle over `sample_s` seconds
+    (from /proc/stat; all of them where that is unavailable)."""
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    usable = usable or 1
+
+    def idle_and_total() -> tuple[int, int]:
+        with open("/proc/stat") as f:
+            fields = [int(v) for v in f.readline().split()[1:]]
+        return fields[3] + fields[4], sum(fields[:8])  # idle + iowait; user .. steal
+
+    try:
+        idle0, total0 = idle_and_total()
+        time.sleep(sample_s)
+        idle1, total1 = idle_and_total()
+    except (OSError, ValueError, IndexError):
+        return float(usable)
+    machine = os.cpu_count() or usable
+    free = machine * (idle1 - idle0) / max(total1 - total0, 1)
+    return min(float(usable), free)
+
+
+def default_threads(jobs: int = 1) -> int:
+    """torch threads for `threads: 0`: the free cores, shared by `jobs` parallel jobs.
+
+    Free, not all: two torch threads on a core that another process keeps busy make every
+    product wait for the slower thread (an update went from 182/s to 1/s in docs/performance.md).
+    """
+    return max(1, int(free_cores() + 0.5) // max(1, jobs))
+
+
 def setup_torch(cfg: DictConfig, jobs: int = 1) -> torch.device:
     """Threads for the cores this process may use, and the device (`auto` picks CUDA)."""
-    threads = int(cfg.get("threads", 0)) or max(1, (os.cpu_count() or 1) // max(1, jobs))
+    threads = int(cfg.get("threads", 0)) or default_threads(jobs)
     torch.set_num_threads(threads)
     device = str(cfg.get("device", "cpu"))
     if device == "auto":
@@ -140,6 +171,12 @@ class Trainer:
         # finetune: the first episodes come from the pretrained policy alone, before any update
         self.prefill_episodes = int(cfg.get("prefill_episodes", 0))
 
+        # The loop's schedule as plain ints: an OmegaConf lookup costs ~3-10 us, several per step.
+        self.total_steps = int(cfg.steps)
+        self.min_replay, self.updates_per_step = cfg.train.min_replay, cfg.train.updates_per_step
+        self.log_interval, self.save_interval = cfg.train.log_interval, cfg.train.save_interval
+        self.eval_interval = cfg.eval.interval
+
         self.env_steps, self.episodes, self.version = 0, 0, None
         self.eval_history: list[dict] = []
         if init is not None:
@@ -156,6 +193,7 @@ class Trainer:
             "arm": arm,
             "source": parent if arm != "scratch" else None,
             "config": self.config_dict,
+            "torch_threads": torch.get_num_threads(),
             "provenance": provenance(),
         }
         _write_json(run_dir / "run.json", self.run_info)
@@ -195,7 +233,7 @@ class Trainer:
         timestep = self.env.reset()
         obs, episode_return = self.flatten(timestep.observation), 0.0
         recording = self._begin_train_episode()
-        while self.env_steps < cfg.steps:
+        while self.env_steps < self.total_steps:
             action = self.agent.act(obs)
             if recording:
                 self.train_recorder.add_step(timestep, action)
@@ -223,19 +261,19 @@ class Trainer:
 
     def maybe_update(self) -> None:
         """`updates_per_step` SQL updates, once the buffer (and any prefill) is ready."""
-        if len(self.buffer) < self.cfg.train.min_replay or self.episodes < self.prefill_episodes:
+        if len(self.buffer) < self.min_replay or self.episodes < self.prefill_episodes:
             return
-        for _ in range(self.cfg.train.updates_per_step):
+        for _ in range(self.updates_per_step):
             batch = self.buffer.sample(self.agent_cfg.batch_size)
             self.pending.append(self.agent.update(batch))
 
     def _scheduled_work(self) -> None:
-        steps, cfg = self.env_steps, self.cfg
-        if steps % cfg.train.log_interval == 0:
+        steps, total = self.env_steps, self.total_steps
+        if steps % self.log_interval == 0:
             self.close_window()
-        if steps % cfg.eval.interval == 0 and steps < cfg.steps:
+        if steps % self.eval_interval == 0 and steps < total:
             self.evaluate()
-        if cfg.train.save_interval and steps % cfg.train.save_interval == 0 and steps < cfg.steps:
+        if self.save_interval and steps % self.save_interval == 0 and steps < total:
             self.close_window()  # never save weights that produced a NaN
             self.save(final=False)
 
