@@ -18,12 +18,13 @@ and hidden widths h_1 .. h_L, one update performs
     target Q, no grad:       state B rows, actions K rows (shared by the batch), rest B*K rows
     Q(s, a), loss:           forward at B rows; weight gradients of every layer; input
                              gradients of layers 2..L+1 (states and actions need none)
-    sampler, fixed:          forward only: state B rows, noise and rest B*F rows
+    sampler, forward:        all M = F + U particles in one pass: state B rows, noise and
+                             rest B*M rows
     Q at the fixed particles forward (state B, rest B*F rows) and input gradients down to the
                              action part of the first layer (no weight gradients)
-    sampler, updated:        forward (state B, rest B*U rows); weight gradients of every layer
-                             (the state part's after summing over the U particles, so B rows);
-                             input gradients of layers 2..L+1
+    sampler, backward:       through the U updated particles only: weight gradients of every
+                             layer (the state part's after summing over the U particles, so B
+                             rows); input gradients of layers 2..L+1
 
 `update_products` lists these products; `update_flops` sums them.
 """
@@ -76,12 +77,11 @@ def update_products(
         "q_loss": _forward(b, b, b, o, d, hidden, 1)
         + _weight_grads(b, b, b, o, d, hidden, 1)
         + _input_grads(b, hidden, 1),
-        "sampler_fixed": _forward(b, bf, bf, o, d, hidden, d),
+        "sampler_forward": _forward(b, bf + bu, bf + bu, o, d, hidden, d),
         "q_grad_fixed": _forward(b, bf, bf, o, d, hidden, 1)
         + _input_grads(bf, hidden, 1)
         + [(bf, hidden[0], d)],  # down to the action part of the first layer
-        "sampler_updated": _forward(b, bu, bu, o, d, hidden, d)
-        + _weight_grads(b, bu, bu, o, d, hidden, d)
+        "sampler_backward": _weight_grads(b, bu, bu, o, d, hidden, d)
         + _input_grads(bu, hidden, d),
     }
 

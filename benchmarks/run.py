@@ -101,7 +101,9 @@ class Harness:
         """Steps/s from two budgets, systems interleaved within each repetition."""
         n1, n2 = (1100, 1300) if self.args.quick else (self.args.n1, self.args.n2)
         reps = 1 if self.args.quick else self.args.reps
-        threads = str(os.cpu_count() or 1)  # what `threads: 0` (our default) resolves to here
+        # SB3 gets every core; ours runs at its default `threads: 0`, the cores free at start-up
+        # (all of them here: the harness waits for a quiet machine before each measurement).
+        threads = str(os.cpu_count() or 1)
         sac = [PYTHON, "benchmarks/sb3_sac.py", "--threads", threads, "--learning-starts", "1000"]
         systems = {
             "skilltransfer": lambda n, tag: self._pretrain(

@@ -227,7 +227,6 @@ class Trainer:
 
     # The loop -----------------------------------------------------------------------------
     def run(self) -> Checkpoint:
-        cfg = self.cfg
         if self.env_steps == 0:
             self.evaluate()
         timestep = self.env.reset()
