@@ -81,8 +81,7 @@ def update_products(
         "q_grad_fixed": _forward(b, bf, bf, o, d, hidden, 1)
         + _input_grads(bf, hidden, 1)
         + [(bf, hidden[0], d)],  # down to the action part of the first layer
-        "sampler_backward": _weight_grads(b, bu, bu, o, d, hidden, d)
-        + _input_grads(bu, hidden, d),
+        "sampler_backward": _weight_grads(b, bu, bu, o, d, hidden, d) + _input_grads(bu, hidden, d),
     }
 
 

@@ -13,7 +13,10 @@ products. Each product is timed with `torch.matmul` into a preallocated output (
 where PyTorch has it, with oneDNN's fp32 product (the library the agent's CPU layers use,
 `skilltransfer/agent/linear.py`); the ceiling takes the faster of the two for every product,
 so it is the machine's practical limit, not one library's. The update's FLOP rate over the
-ceiling's is the fraction of that limit reached (1.0 = every non-matmul cost gone);
+ceiling's is the fraction of that limit reached (1.0 = every non-matmul cost gone). Each
+repetition times the updates and then the products alone, back to back, and the fraction is
+the median of the per-repetition fractions: this host's speed drifts by up to 2x over minutes,
+and a fraction from an update block and a ceiling block minutes apart would measure the drift.
 `fraction_of_matmul_ceiling` is the same against `torch.matmul` alone. `square_gemm_gflops`
 is the largest product alone, (B*K, 128) x (128, 128), with the faster library.
 `--cpu-matmul blas` runs the agent on plain PyTorch ops (the before of that optimisation).
@@ -45,26 +48,20 @@ def sync(device: torch.device) -> None:
         torch.cuda.synchronize(device)
 
 
-def time_updates(agent: SQLAgent, buffer: ReplayBuffer, updates: int, repeats: int) -> list[float]:
+def update_block(agent: SQLAgent, buffer: ReplayBuffer, updates: int) -> float:
+    """Seconds per update over `updates` updates, as the training loop runs them."""
     batch = agent.config.batch_size
-    for _ in range(max(20, updates // 5)):  # warm up: allocator, optimiser state, caches
+    sync(agent.device)
+    start = time.perf_counter()
+    for _ in range(updates):
         agent.update(buffer.sample(batch))
     sync(agent.device)
-    rates = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(updates):
-            agent.update(buffer.sample(batch))
-        sync(agent.device)
-        rates.append(updates / (time.perf_counter() - start))
-    return rates
+    return (time.perf_counter() - start) / updates
 
 
-def time_products(
-    products, device: torch.device, updates: int, repeats: int, library: str
-) -> list[list[float]]:
-    """Seconds of each product per update, per repetition, with `library` (matmul | onednn)."""
-    operands, run = [], []
+def product_runners(products, device: torch.device, library: str) -> list:
+    """One callable per product, with `library` (matmul | onednn) and preallocated operands."""
+    run = []
     for m, k, n in products:
         a = torch.randn(m, k, device=device)
         if library == "onednn":  # a @ w^T with w (n, k), as the agent's layers call it
@@ -73,22 +70,21 @@ def time_products(
         else:
             b, out = torch.randn(k, n, device=device), torch.empty(m, n, device=device)
             run.append(lambda a=a, b=b, out=out: torch.matmul(a, b, out=out))
-        operands.append(a)
-    for _ in range(max(20, updates // 5)):
-        for f in run:
+    return run
+
+
+def product_block(run: list, device: torch.device, updates: int) -> list[float]:
+    """Seconds of each product per update: each timed over `updates` calls, in the update's
+    order."""
+    per_product = []
+    for f in run:
+        sync(device)
+        start = time.perf_counter()
+        for _ in range(updates):
             f()
-    sync(device)
-    seconds = []
-    for _ in range(repeats):
-        per_product = []
-        for f in run:  # each product timed over `updates` calls, in the update's order
-            start = time.perf_counter()
-            for _ in range(updates):
-                f()
-            sync(device)
-            per_product.append((time.perf_counter() - start) / updates)
-        seconds.append(per_product)
-    return seconds
+        sync(device)
+        per_product.append((time.perf_counter() - start) / updates)
+    return per_product
 
 
 def _onednn(a: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
@@ -167,15 +163,25 @@ def main() -> None:
     products = [p for group in groups.values() for p in group]
     update_flop = flops(products)
 
-    update_rates = time_updates(agent, buffer, args.updates, args.repeats)
     libraries = ["matmul"] + (["onednn"] if device.type == "cpu" and _onednn_works() else [])
-    # per library: seconds of each product per update, median over repetitions
-    per_product = {}
-    for library in libraries:
-        runs = time_products(products, device, args.updates, args.repeats, library)
-        per_product[library] = [statistics.median(col) for col in zip(*runs, strict=True)]
-    best_s = sum(min(per_product[lib][i] for lib in libraries) for i in range(len(products)))
-    matmul_s = sum(per_product["matmul"])
+    runners = {lib: product_runners(products, device, lib) for lib in libraries}
+    warm = max(20, args.updates // 5)  # allocator, optimiser state, caches, oneDNN primitives
+    update_block(agent, buffer, warm)
+    for lib in libraries:
+        product_block(runners[lib], device, warm)
+    # Paired repetitions: the updates, then the same products alone, back to back, so that
+    # each repetition's fraction compares two measurements from the same minute (this host's
+    # speed drifts by up to 2x over minutes; docs/performance.md).
+    update_s, best_s_all, matmul_s_all = [], [], []
+    for _ in range(args.repeats):
+        update_s.append(update_block(agent, buffer, args.updates))
+        seconds = {lib: product_block(runners[lib], device, args.updates) for lib in libraries}
+        best_s_all.append(sum(min(col) for col in zip(*seconds.values(), strict=True)))
+        matmul_s_all.append(sum(seconds["matmul"]))
+    update_rates = [1.0 / t for t in update_s]
+    fractions = [best / t for best, t in zip(best_s_all, update_s, strict=True)]
+    matmul_fractions = [mm / t for mm, t in zip(matmul_s_all, update_s, strict=True)]
+    best_s, matmul_s = statistics.median(best_s_all), statistics.median(matmul_s_all)
     big = (config.batch_size * config.value_particles, config.hidden[0], config.hidden[-1])
     square = max(square_gemm_rate(*big, device, args.repeats, lib) for lib in libraries)
 
@@ -201,9 +207,10 @@ def main() -> None:
                 "ceiling_libraries": libraries,
                 "ceiling_gflops": ceiling_gflops,
                 "ceiling_updates_per_s": 1.0 / best_s,
-                "fraction_of_ceiling": update_gflops / ceiling_gflops,
+                "fraction_of_ceiling": statistics.median(fractions),
+                "fraction_of_ceiling_all": [round(f, 3) for f in fractions],
                 "matmul_ceiling_gflops": matmul_gflops,
-                "fraction_of_matmul_ceiling": update_gflops / matmul_gflops,
+                "fraction_of_matmul_ceiling": statistics.median(matmul_fractions),
                 "square_gemm_gflops": square / 1e9,
                 "fraction_of_square_gemm": update_gflops * 1e9 / square,
             }

@@ -71,7 +71,7 @@ class Trace:
         gradient vector); None skips every parameter gradient. Returns dL/d(other), shaped
         like the broadcast `other`, if `other_grad`.
         """
-        layers = self.net.layers()
+        layers = self.net._layers
         g = grad_out.reshape(-1, grad_out.shape[-1])  # g_{L+1}, one row per output row
         for index in range(len(layers) - 1, 0, -1):  # all layers but the first
             weight, _ = layers[index]
@@ -97,7 +97,7 @@ class Trace:
         self, g: torch.Tensor, grads: Sequence[torch.Tensor] | None, other_grad: bool
     ) -> torch.Tensor | None:
         obs_dim = self.net.obs_dim
-        weight, _ = self.net.layers()[0]
+        weight, _ = self.net._layers[0]
         weight_other = weight[:, obs_dim:]
         other = self.other.expand(*self.lead, self.other.shape[-1]).reshape(
             -1, self.other.shape[-1]
@@ -131,10 +131,13 @@ class _PairMLP(nn.Module):
         self.obs_dim = obs_dim
         self.net = mlp(obs_dim + other_dim, hidden, out_dim).requires_grad_(False)
         self.linears: list[nn.Linear] = [m for m in self.net if isinstance(m, nn.Linear)]
+        # The Parameter objects stay the same when their storage is re-pointed or loaded in
+        # place, so the list is built once (the passes below run ~10 times per update).
+        self._layers = [(m.weight, m.bias) for m in self.linears]
 
     def layers(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """(weight, bias) of each layer, first to last."""
-        return [(m.weight, m.bias) for m in self.linears]
+        return self._layers
 
     def body(self, obs: torch.Tensor, other: torch.Tensor) -> torch.Tensor:
         """Output before any squashing, for broadcastable leading shapes of obs and other."""
@@ -142,17 +145,17 @@ class _PairMLP(nn.Module):
 
     def traced(self, obs: torch.Tensor, other: torch.Tensor) -> tuple[torch.Tensor, Trace]:
         """`body`, and the `Trace` its backward pass needs."""
-        (weight, bias), *rest = self.layers()
-        lead = torch.broadcast_shapes(obs.shape[:-1], other.shape[:-1])
+        (weight, bias), *rest = self._layers
         if obs.shape[:-1] == other.shape[:-1]:
             # One row per state: nothing to share, and one product has fewer ops than two.
+            lead = obs.shape[:-1]
             x = torch.cat([obs, other], -1).reshape(-1, weight.shape[1])
             h = linear(x, weight, bias, relu=True)
         else:
             weight_obs, weight_other = weight[:, : self.obs_dim], weight[:, self.obs_dim :]
-            h_obs = _rows(obs, weight_obs)
-            h_other = _rows(other, weight_other, bias)
-            h = torch.add(h_obs, h_other).relu_().view(-1, weight.shape[0])
+            h = torch.add(_rows(obs, weight_obs), _rows(other, weight_other, bias)).relu_()
+            lead = h.shape[:-1]  # the broadcast of both leading shapes
+            h = h.view(-1, weight.shape[0])
         hidden = [h]
         for weight, bias in rest[:-1]:
             hidden.append(linear(hidden[-1], weight, bias, relu=True))
