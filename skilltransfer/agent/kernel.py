@@ -12,8 +12,13 @@ import torch
 
 
 def _squared_distances(fixed: torch.Tensor, updated: torch.Tensor) -> torch.Tensor:
-    """||x - y||^2 for every fixed x and updated y of each state: (B, F, U)."""
-    return (fixed.unsqueeze(2) - updated.unsqueeze(1)).pow_(2).sum(-1)
+    """||x - y||^2 for every fixed x and updated y of each state: (B, F, U).
+
+    `cdist` from the differences, not through |x|^2 + |y|^2 - 2 x.y (which cancels badly for
+    close particles, the very pairs the median bandwidth depends on); one fused kernel instead
+    of the difference tensor (B, F, U, d), its square and its sum (45 vs 136 us here).
+    """
+    return torch.cdist(fixed, updated, compute_mode="donot_use_mm_for_euclid_dist").square_()
 
 
 def _bandwidth(dist_sq: torch.Tensor, num_fixed: int, min_bandwidth: float) -> torch.Tensor:
