@@ -7,6 +7,11 @@ Compiles the forward pass of the Q network, its target and the sampler (`_PairML
 whole of each network; autograd's backward is compiled with it by AOTAutograd), then times
 `agent.update` for the eager and the compiled agent, interleaved, best of 7 x 100 updates.
 The optimiser steps and `autograd.grad` stay eager (they break the graph). Prints one JSON line.
+
+The figure in docs/performance.md is from the autograd agent (28eb55a and before). Since the
+backward passes are written by hand (0bba6b5), the update calls `traced` directly and only its
+forward-only passes (the target Q, the fixed particles) go through `body`; for the original
+comparison run this script from a worktree of 28eb55a.
 """
 
 from __future__ import annotations
