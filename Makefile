@@ -41,7 +41,7 @@ format: install
 
 bench: install
 	$(PY) -m pip install -q -c constraints.txt -e '.[dev,bench]'
-	$(PY) benchmarks/run.py
+	$(PY) benchmarks/run.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) runs outputs

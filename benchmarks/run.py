@@ -25,6 +25,7 @@ stdout and to docs/performance.md (between its `bench:table` markers) unless --n
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import shutil
@@ -304,6 +305,17 @@ def main() -> int:
 
     if args.quick:
         args.waits = 0
+    sections = args.only.split(",")
+    unknown = sorted(set(sections) - {"env", "update", "e2e", "multigoal"})
+    if unknown:
+        print(f"run.py: unknown section {unknown[0]!r}; valid: env, update, e2e, multigoal")
+        return 2
+    if "e2e" in sections and importlib.util.find_spec("stable_baselines3") is None:
+        print(
+            "run.py: the e2e section needs Stable-Baselines3 and shimmy (the `bench` extra): "
+            "run `make bench`, or `pip install -e '.[bench]'`, or leave e2e out with --only"
+        )
+        return 2
     # SIGTERM (a harness stopped from outside) runs the `finally` below like Ctrl-C does
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     harness = Harness(args)
@@ -314,7 +326,7 @@ def main() -> int:
         "machine": machine(),
     }
     try:
-        for section in args.only.split(","):
+        for section in sections:
             print(f"[{time.perf_counter() - start:5.0f} s] {section}", flush=True)
             results[section] = getattr(harness, section)()
     finally:
