@@ -298,13 +298,17 @@ def main() -> int:
     parser.add_argument("--max-load", type=float, default=1.2)
     parser.add_argument("--max-others", type=float, default=0.3, help="others' busy cores")
     parser.add_argument("--waits", type=int, default=3, help="60 s waits before going on")
-    parser.add_argument("--out", type=Path, default=REPO / "benchmarks/results/latest.json")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="default results/latest.json (--quick: quick.json)"
+    )
     parser.add_argument("--doc", type=Path, default=REPO / "docs/performance.md")
     parser.add_argument("--no-doc", action="store_true")
     args = parser.parse_args()
 
     if args.quick:
         args.waits = 0
+    if args.out is None:  # a --quick check never replaces the committed results
+        args.out = REPO / "benchmarks/results" / ("quick.json" if args.quick else "latest.json")
     sections = args.only.split(",")
     unknown = sorted(set(sections) - {"env", "update", "e2e", "multigoal"})
     if unknown:
