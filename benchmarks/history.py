@@ -34,6 +34,7 @@ FIELDS = ["update_ms", "update_cpu_ms", "act_us", "add_us", "sample_us", "collec
 def child(updates: int) -> dict:
     """Time the hot paths of whatever `skilltransfer` is first on the path."""
     import numpy as np
+    from env_rates import collection_rate  # the same loop as the harness's (benchmarks/)
 
     from skilltransfer.agent.sql import SQLAgent, SQLConfig
     from skilltransfer.envs import ObservationFlattener, make_env
@@ -70,18 +71,7 @@ def child(updates: int) -> dict:
     for _ in range(5000):
         agent.act(obs)
     act_us = (time.perf_counter() - start) / 5000 * 1e6
-    timestep = env.reset()
-    obs = flatten(timestep.observation)
-    start = time.perf_counter()
-    for _ in range(3000):
-        action = agent.act(obs)
-        timestep = env.step(action)
-        next_obs = flatten(timestep.observation)
-        buffer.add(obs, action, timestep.reward, next_obs, timestep.discount)
-        obs = next_obs
-        if timestep.last():
-            obs = flatten(env.reset().observation)
-    collect = 3000 / (time.perf_counter() - start)
+    collect = collection_rate(env, flatten, agent, buffer, 3000)
     return dict(zip(FIELDS, [update_ms, update_cpu_ms, act_us, add_us, sample_us, collect]))
 
 

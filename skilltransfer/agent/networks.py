@@ -71,7 +71,7 @@ class Trace:
         gradient vector); None skips every parameter gradient. Returns dL/d(other), shaped
         like the broadcast `other`, if `other_grad`.
         """
-        layers = self.net._layers
+        layers = self.net.layers()
         g = grad_out.reshape(-1, grad_out.shape[-1])  # g_{L+1}, one row per output row
         for index in range(len(layers) - 1, 0, -1):  # all layers but the first
             weight, _ = layers[index]
@@ -97,13 +97,11 @@ class Trace:
         self, g: torch.Tensor, grads: Sequence[torch.Tensor] | None, other_grad: bool
     ) -> torch.Tensor | None:
         obs_dim = self.net.obs_dim
-        weight, _ = self.net._layers[0]
+        weight, _ = self.net.layers()[0]
         weight_other = weight[:, obs_dim:]
-        other = self.other.expand(*self.lead, self.other.shape[-1]).reshape(
-            -1, self.other.shape[-1]
-        )
         if grads is not None:
             grad_weight, grad_bias = grads[0], grads[1]
+            other = self.other.expand(*self.lead, self.other.shape[-1]).flatten(0, -2)
             # The state part's rows are shared: sum g over the particles of each state first.
             width = g.shape[-1]
             g_obs = g.view(*self.lead, width).sum_to_size(*self.obs.shape[:-1], width)
@@ -145,7 +143,7 @@ class _PairMLP(nn.Module):
 
     def traced(self, obs: torch.Tensor, other: torch.Tensor) -> tuple[torch.Tensor, Trace]:
         """`body`, and the `Trace` its backward pass needs."""
-        (weight, bias), *rest = self._layers
+        (weight, bias), *rest = self.layers()
         if obs.shape[:-1] == other.shape[:-1]:
             # One row per state: nothing to share, and one product has fewer ops than two.
             lead = obs.shape[:-1]

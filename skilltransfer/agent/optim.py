@@ -29,11 +29,12 @@ class FlatParameters:
         self.params = list(module.parameters())
         self.data = torch.cat([p.detach().reshape(-1) for p in self.params])
         self.grad = torch.zeros_like(self.data)
-        for param, view in zip(self.params, self._split(self.data), strict=True):
+        for param, view in zip(self.params, self.split(self.data), strict=True):
             param.data = view
-        self.grads = self._split(self.grad)  # dL/d(param) views, in `parameters()` order
+        self.grads = self.split(self.grad)  # dL/d(param) views, in `parameters()` order
 
-    def _split(self, flat: torch.Tensor) -> list[torch.Tensor]:
+    def split(self, flat: torch.Tensor) -> list[torch.Tensor]:
+        """Views of a vector of `data`'s layout, one per parameter (its shape)."""
         sizes = [p.numel() for p in self.params]
         return [v.view_as(p) for v, p in zip(flat.split(sizes), self.params, strict=True)]
 
@@ -74,7 +75,7 @@ class Adam:
     def state_dict(self) -> dict:
         """{"state": {i: {"step", "exp_avg", "exp_avg_sq"}}, "param_groups": [...]} with views
         into the flat moments (callers clone what they keep)."""
-        moments = zip(self.flat._split(self.exp_avg), self.flat._split(self.exp_avg_sq))
+        moments = zip(self.flat.split(self.exp_avg), self.flat.split(self.exp_avg_sq))
         state = {}
         if self.steps:
             for index, (exp_avg, exp_avg_sq) in enumerate(moments):
@@ -104,7 +105,7 @@ class Adam:
         self.lr, self.betas, self.eps = group["lr"], tuple(group["betas"]), group["eps"]
         slots = state_dict["state"]
         self.steps = int(slots[0]["step"]) if slots else 0
-        moments = zip(self.flat._split(self.exp_avg), self.flat._split(self.exp_avg_sq))
+        moments = zip(self.flat.split(self.exp_avg), self.flat.split(self.exp_avg_sq))
         for index, (exp_avg, exp_avg_sq) in enumerate(moments):
             if slots:
                 exp_avg.copy_(slots[index]["exp_avg"])
