@@ -22,6 +22,8 @@ class EpisodeResult:
     terminal: bool
     observations: list[np.ndarray] = field(default_factory=list)
     last: dm_env.TimeStep | None = None
+    actions: list[np.ndarray] = field(default_factory=list)  # one per step taken
+    rewards: list[float] = field(default_factory=list)
 
 
 def run_episode(
@@ -35,7 +37,7 @@ def run_episode(
     """Reset, act until the episode ends; log each TimeStep to `recorder` if given."""
     timestep = env.reset()
     obs = flatten(timestep.observation)
-    observations, total, length = [obs], 0.0, 0
+    observations, actions, rewards = [obs], [], []
     if recorder is not None:
         recorder.begin_episode(episode, tag)
     while True:
@@ -47,8 +49,11 @@ def run_episode(
         timestep = env.step(action)
         obs = flatten(timestep.observation)
         observations.append(obs)
-        total += float(timestep.reward)
-        length += 1
+        actions.append(action)
+        rewards.append(float(timestep.reward))
     if recorder is not None:
         recorder.end_episode()
-    return EpisodeResult(total, length, timestep.discount == 0.0, observations, timestep)
+    terminal = timestep.discount == 0.0
+    return EpisodeResult(
+        sum(rewards), len(rewards), terminal, observations, timestep, actions, rewards
+    )

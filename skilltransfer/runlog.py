@@ -15,9 +15,17 @@ from typing import TextIO
 
 from tqdm import tqdm
 
+from skilltransfer.diagnostics import DIAGNOSTIC_FIELDS
 from skilltransfer.errors import UserError
 
-EVAL_FIELDS = ["env_steps", "return_mean", "return_std", "episodes"]
+EVAL_FIELDS = [
+    "env_steps",
+    "return_mean",
+    "return_std",
+    "episodes",
+    "wall_s",
+    *DIAGNOSTIC_FIELDS,
+]
 
 
 class _Csv:

@@ -170,10 +170,24 @@ class SQLAgent:
         return self._sampler_np
 
     @torch.inference_mode()
-    def sample_actions(self, obs: torch.Tensor, num: int) -> torch.Tensor:
-        """`num` stochastic actions per observation: (B, obs_dim) -> (B, num, act_dim)."""
-        noise = self._noise(num, obs.shape[0])
+    def sample_actions(
+        self, obs: torch.Tensor, num: int, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
+        """`num` stochastic actions per observation: (B, obs_dim) -> (B, num, act_dim).
+
+        With `generator`, the noise comes from it and the agent's own stream is untouched.
+        """
+        if generator is None:
+            noise = self._noise(num, obs.shape[0])
+        else:
+            shape = (num, obs.shape[0], self.act_dim)
+            noise = torch.randn(shape, generator=generator, device=self.device)
         return self.sampler(obs, noise).transpose(0, 1)
+
+    @torch.inference_mode()
+    def q_values(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Q(s, a) for matching rows: (B, obs_dim), (B, act_dim) -> (B,)."""
+        return self.q(obs, actions)
 
     # Learning ----------------------------------------------------------------------------
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:

@@ -20,6 +20,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from skilltransfer.agent.sql import SQLAgent, SQLConfig
+from skilltransfer.diagnostics import evaluation_diagnostics
 from skilltransfer.envs import ObservationFlattener, make_env, task_info
 from skilltransfer.episodes import run_episode
 from skilltransfer.errors import UserError
@@ -186,6 +187,9 @@ class Trainer:
                 self.env_steps, self.episodes = int(meta["env_steps"]), int(meta["episodes"])
                 self.eval_history = list(meta.get("eval_returns", []))
                 self.version = init.checkpoint.version
+        last = self.eval_history[-1] if self.eval_history else {}
+        self.wall_offset = float(last.get("wall_s") or 0.0)
+        self.started = time.perf_counter()
 
         self.run_info = {
             "task": cfg.task,
@@ -290,7 +294,7 @@ class Trainer:
         cfg = self.cfg
         deterministic = bool(cfg.eval.deterministic)
         first = len(self.eval_history) * cfg.eval.episodes  # unique episode numbers
-        returns = [
+        episodes = [
             run_episode(
                 self.eval_env,
                 self.flatten,
@@ -298,14 +302,20 @@ class Trainer:
                 self.eval_recorder,
                 episode=first + i,
                 tag="eval",
-            ).return_
+            )
             for i in range(cfg.eval.episodes)
         ]
+        returns = [episode.return_ for episode in episodes]
         row = {
             "env_steps": self.env_steps,
             "return_mean": float(np.mean(returns)),
             "return_std": float(np.std(returns)),
             "episodes": len(returns),
+            # wall-clock seconds of training so far, resumed runs included (return per minute)
+            "wall_s": self.wall_offset + time.perf_counter() - self.started,
+            **evaluation_diagnostics(
+                self.agent, episodes, self.agent_cfg.gamma, self.agent_cfg.reward_scale
+            ),
         }
         self.eval_history.append(row)
         self.log.evaluation(row)
