@@ -58,7 +58,8 @@ def evaluation_diagnostics(
 ) -> dict[str, float | None]:
     """The numbers above for finished evaluation episodes (None where no state qualifies).
 
-    `agent` needs `q_values(obs, actions) -> (B,)` and `sample_actions(obs, num, generator) -> (B, num, d)`.
+    `agent` needs `q_values(obs, actions) -> (B,)` and
+    `sample_actions(obs, num, generator) -> (B, num, d)`.
     """
     obs, actions, targets = [], [], []
     for episode in episodes:
