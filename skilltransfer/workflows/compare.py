@@ -76,7 +76,7 @@ def main(argv: list[str]) -> int:
     run_dir.mkdir(parents=True, exist_ok=True)
     save_config(cfg, run_dir)
     print(f"compare-transfer: {runs} runs ({', '.join(arms)} x seeds {seeds}), {jobs} at a time")
-    results = _multirun(sweep)
+    results = multirun(sweep)
     failed = [r for r in results if r.status != JobStatus.COMPLETED]
     if failed:
         raise UserError(f"{len(failed)} of {len(results)} runs failed: {failed[0]._return_value}")
@@ -94,7 +94,7 @@ def main(argv: list[str]) -> int:
     return 0
 
 
-def _multirun(overrides: list[str]) -> list:
+def multirun(overrides: list[str]) -> list:
     """Hydra's multirun, in-process: the same launcher machinery as `--multirun`."""
     GlobalHydra.instance().clear()
     hydra = Hydra.create_main_hydra2(

@@ -1,0 +1,357 @@
+"""SQL from scratch on dm_control beside the published SAC curves: `make results-learning`.
+
+    python benchmarks/learning.py [--tasks T ...] [--seeds N] [--steps S] [--jobs J]
+                                  [--label NAME] [--out DIR] [OVERRIDE ...]
+    python benchmarks/learning.py --report-only [--out DIR]
+
+Training goes through compare-transfer's launcher (Hydra's multirun with compare_job, arm
+scratch): joblib on this machine, or SLURM with `hydra/launcher=slurm`, so a cluster runs the
+same benchmark at 5 seeds and 500k steps by changing `--seeds` and `--steps`. One sweep per
+task (each task layers its own conf/task_defaults); OVERRIDEs are Hydra overrides passed to
+every run and may be sweeps themselves (`agent.tau=0,0.005` runs both at every seed). Each
+run lands in `<out>/runs/<task>/<label>/<overrides>,seed=N/` with run.json, config.yaml,
+eval.csv (returns, wall-clock, diagnostics) and metrics.csv; finished folders are kept, so
+runs of several sessions add up and `--report-only` rebuilds the tables and figures from all
+of them.
+
+The report (`<out>/README.md`, `summary.json`, one figure per task) groups runs by variant
+(label plus the overrides other than the seed): mean +- sd and IQM with a 95% stratified
+bootstrap CI at 20k, 50k and 100k steps, the ratio of the final to the best point of the mean
+curve (sag), wall-clock minutes, and the SAC anchor at the same steps
+(benchmarks/anchors/sac_dmc_state.csv: pytorch_sac, 3 seeds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shlex
+import sys
+import zlib
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+ANCHORS = REPO / "benchmarks" / "anchors" / "sac_dmc_state.csv"
+DEFAULT_OUT = REPO / "docs" / "results" / "learning"
+TASKS = ["cheetah_run", "walker_walk", "quadruped_walk"]
+CHECKPOINTS = (20_000, 50_000, 100_000)
+# keys that are the same for every run of an invocation: not part of a variant's name
+FIXED_KEYS = [
+    "task",
+    "task_defaults",
+    "arm",
+    "steps",
+    "registry",
+    "jobs",
+    "threads",
+    "rollouts.eval",
+]
+ITEM_SEP = "__"  # between overrides in a run folder's name (values may hold commas)
+
+
+def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--tasks", nargs="+", default=TASKS)
+    parser.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1")
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--steps", type=int, default=100_000)
+    parser.add_argument("--jobs", type=int, default=2, help="runs at a time (1 torch thread)")
+    parser.add_argument("--label", default="defaults", help="names this invocation's variant")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument("--registry", type=Path, default=REPO / "runs" / "learning-registry")
+    parser.add_argument("--report-only", action="store_true")
+    args, overrides = parser.parse_known_args(argv)
+    bad = [o for o in overrides if "=" not in o]
+    if bad:
+        parser.error(f"expected Hydra overrides key=value, got {bad}")
+    if args.seeds < 1 or args.steps < 1 or args.jobs < 1:
+        parser.error("--seeds, --steps and --jobs must be >= 1")
+    return args, overrides
+
+
+def train(args: argparse.Namespace, overrides: list[str]) -> None:
+    from skilltransfer.config import task_defaults_overrides
+    from skilltransfer.workflows.compare import multirun
+
+    seeds = ",".join(str(args.first_seed + i) for i in range(args.seeds))
+    for task in args.tasks:
+        sweep_dir = (args.out / "runs" / task / args.label).resolve()
+        sweep = [
+            *task_defaults_overrides(task),
+            f"task={task}",
+            "arm=scratch",
+            f"seed={seeds}",
+            f"steps={args.steps}",
+            f"jobs={args.jobs}",
+            "threads=1",
+            "rollouts.eval=false",  # curves, not videos: keeps the committed folders small
+            f"registry={args.registry.resolve()}",  # kept out of the user's registry
+            *overrides,
+            f"hydra.sweep.dir={sweep_dir}",
+            "hydra.sweep.subdir=${hydra.job.override_dirname}",
+            "hydra.job.config.override_dirname.exclude_keys=[" + ",".join(FIXED_KEYS) + "]",
+            f"hydra.job.config.override_dirname.item_sep={ITEM_SEP}",
+        ]
+        if not any(o.startswith("hydra/launcher=") for o in overrides):
+            sweep.append(f"hydra.launcher.n_jobs={args.jobs}")
+        print("learning:", shlex.join(sweep), flush=True)
+        failed = [job for job in multirun(sweep) if job.status.name != "COMPLETED"]
+        if failed:
+            print(f"learning: {len(failed)} runs of {task} failed", file=sys.stderr)
+
+
+# Reading runs -----------------------------------------------------------------------------
+def read_eval(path: Path) -> dict[str, np.ndarray]:
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+
+    def column(key: str) -> np.ndarray:
+        return np.array([float(r[key]) if r.get(key) not in (None, "") else np.nan for r in rows])
+
+    keys = rows[0].keys() if rows else []
+    return {key: column(key) for key in keys}
+
+
+def load_runs(out: Path) -> dict[str, dict[str, list[dict]]]:
+    """task -> variant -> runs (each: seed, eval columns, metrics columns)."""
+    found: dict[str, dict[str, list[dict]]] = defaultdict(lambda: defaultdict(list))
+    for run_json in sorted((out / "runs").glob("*/*/*/run.json")):
+        folder = run_json.parent
+        info = json.loads(run_json.read_text())
+        if "checkpoint" not in info or not (folder / "eval.csv").exists():
+            continue  # unfinished: a run that was stopped before its final save
+        task, label = folder.parent.parent.name, folder.parent.name
+        extra = [p for p in folder.name.split(ITEM_SEP) if p and not p.startswith("seed=")]
+        variant = " ".join([label, *extra])
+        run = {"seed": info["seed"], "eval": read_eval(folder / "eval.csv"), "dir": folder}
+        if (folder / "metrics.csv").exists():
+            run["metrics"] = read_eval(folder / "metrics.csv")
+        found[task][variant].append(run)
+    return found
+
+
+def read_anchors(task: str) -> dict[int, list[float]]:
+    """env_step -> the SAC seeds' evaluation returns at that step."""
+    out: dict[int, list[float]] = defaultdict(list)
+    if not ANCHORS.exists():
+        return out
+    with ANCHORS.open(newline="") as f:
+        for row in csv.DictReader(f):
+            if row["task"] == task:
+                out[int(row["env_step"])].append(float(row["eval_return"]))
+    return dict(sorted(out.items()))
+
+
+# Statistics -------------------------------------------------------------------------------
+def at_step(run: dict, step: int) -> float:
+    """The evaluation return at exactly `step` (nan where the run has no such evaluation)."""
+    steps, returns = run["eval"]["env_steps"], run["eval"]["return_mean"]
+    hit = np.nonzero(steps == step)[0]
+    return float(returns[hit[0]]) if hit.size else np.nan
+
+
+def iqm_ci(values: np.ndarray, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    from skilltransfer.report.metrics import iqm, percentile_interval, stratified_bootstrap
+
+    rng = np.random.default_rng([seed, zlib.crc32(b"learning")])
+    replicates = stratified_bootstrap(iqm, [values], reps, rng)
+    low, high = percentile_interval(replicates)
+    return float(iqm(values)), float(low), float(high)
+
+
+def summarise(task: str, variant: str, runs: list[dict]) -> dict:
+    row: dict = {"task": task, "variant": variant, "seeds": sorted(r["seed"] for r in runs)}
+    for step in CHECKPOINTS:
+        values = np.array([at_step(r, step) for r in runs])
+        values = values[np.isfinite(values)]
+        if values.size == 0:
+            continue
+        value, low, high = iqm_ci(values)
+        row[str(step)] = {
+            "n": int(values.size),
+            "mean": float(values.mean()),
+            "sd": float(values.std(ddof=1)) if values.size > 1 else 0.0,
+            "iqm": value,
+            "iqm_ci": [low, high],
+            "per_seed": values.tolist(),
+        }
+    steps, curves = aligned(runs, "return_mean")
+    if curves.size:
+        mean_curve = curves.mean(axis=0)
+        best = float(mean_curve.max())
+        row["final_over_best"] = float(mean_curve[-1] / best) if best > 0 else None
+        row["final_step"] = int(steps[-1])
+        walls = [r["eval"]["wall_s"][-1] for r in runs if "wall_s" in r["eval"]]
+        if walls:
+            row["wall_min"] = float(np.mean(walls) / 60)
+        for key in ("q_gap", "particle_std", "saturation"):
+            _, diag = aligned(runs, key)
+            if diag.size and np.isfinite(diag).any():
+                row[f"{key}_final"] = float(np.nanmean(diag[:, -1]))
+    return row
+
+
+def aligned(runs: list[dict], key: str) -> tuple[np.ndarray, np.ndarray]:
+    """The evaluation steps every run has, and `key` there, (seeds, steps)."""
+    if not runs or any(key not in r["eval"] for r in runs):
+        return np.array([]), np.empty((0, 0))
+    common = set(runs[0]["eval"]["env_steps"].tolist())
+    for run in runs[1:]:
+        common &= set(run["eval"]["env_steps"].tolist())
+    steps = np.array(sorted(common))
+    rows = []
+    for run in runs:
+        index = {s: i for i, s in enumerate(run["eval"]["env_steps"].tolist())}
+        rows.append([run["eval"][key][index[s]] for s in steps])
+    return steps, np.array(rows, float)
+
+
+# Figures ----------------------------------------------------------------------------------
+def figure(task: str, variants: dict[str, list[dict]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8.5))
+    by_step, by_wall, q_ax, spread_ax = axes.ravel()
+    anchors = read_anchors(task)
+    if anchors:
+        steps = np.array([s for s in anchors if s <= max_step(variants)] or list(anchors)[:1])
+        values = [np.array(anchors[s]) for s in steps]
+        mean = np.array([v.mean() for v in values])
+        sd = np.array([v.std(ddof=1) if v.size > 1 else 0 for v in values])
+        by_step.plot(steps, mean, "k--", label=f"SAC (pytorch_sac, {len(values[0])} seeds)")
+        by_step.fill_between(steps, mean - sd, mean + sd, color="k", alpha=0.08)
+    for variant, runs in sorted(variants.items()):
+        steps, curves = aligned(runs, "return_mean")
+        if not curves.size:
+            continue
+        label = f"SQL {variant} ({len(runs)} seeds)"
+        mean, sd = curves.mean(axis=0), curves.std(axis=0)
+        (line,) = by_step.plot(steps, mean, label=label)
+        by_step.fill_between(steps, mean - sd, mean + sd, color=line.get_color(), alpha=0.15)
+        for run in runs:
+            if "wall_s" in run["eval"]:
+                by_wall.plot(
+                    run["eval"]["wall_s"] / 60, run["eval"]["return_mean"],
+                    color=line.get_color(), alpha=0.6, lw=1,
+                )  # fmt: skip
+        _, q = aligned(runs, "q_eval")
+        _, g = aligned(runs, "return_discounted")
+        if q.size and np.isfinite(q).any():
+            q_ax.plot(steps, np.nanmean(q, axis=0), color=line.get_color(), label=variant)
+            q_ax.plot(steps, np.nanmean(g, axis=0), color=line.get_color(), ls=":")
+        _, spread = aligned(runs, "particle_std")
+        _, saturation = aligned(runs, "saturation")
+        if spread.size and np.isfinite(spread).any():
+            spread_ax.plot(steps, np.nanmean(spread, axis=0), color=line.get_color())
+            spread_ax.plot(steps, np.nanmean(saturation, axis=0), color=line.get_color(), ls=":")
+    by_step.set(xlabel="environment steps", ylabel="evaluation return", title=f"{task}")
+    by_step.legend(fontsize=8)
+    by_wall.set(
+        xlabel="wall-clock minutes (1 torch thread, 2 runs sharing 2 cores)",
+        ylabel="evaluation return",
+        title="return against wall-clock time (one line per seed)",
+    )
+    q_ax.set(
+        xlabel="environment steps",
+        ylabel="reward units",
+        title="Q(s,a)/reward_scale (solid) vs discounted return collected (dotted)",
+    )
+    q_ax.legend(fontsize=8)
+    spread_ax.set(
+        xlabel="environment steps",
+        title="sampler: particle std (solid), fraction of |a|>0.99 (dotted)",
+    )
+    for ax in axes.ravel():
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def max_step(variants: dict[str, list[dict]]) -> float:
+    return max(float(r["eval"]["env_steps"].max()) for runs in variants.values() for r in runs)
+
+
+# The report -------------------------------------------------------------------------------
+def fmt_cell(entry: dict | None) -> str:
+    if not entry:
+        return "-"
+    low, high = entry["iqm_ci"]
+    return (
+        f"{entry['mean']:.0f} +- {entry['sd']:.0f} (IQM {entry['iqm']:.0f} "
+        f"[{low:.0f}, {high:.0f}], n={entry['n']})"
+    )
+
+
+def anchor_cell(task: str, step: int) -> str:
+    values = read_anchors(task).get(step)
+    if not values:
+        return "-"
+    return f"{np.mean(values):.0f} +- {np.std(values, ddof=1):.0f}"
+
+
+def report(out: Path) -> dict:
+    found = load_runs(out)
+    rows = [
+        summarise(task, variant, runs)
+        for task, variants in sorted(found.items())
+        for variant, runs in sorted(variants.items())
+    ]
+    for task, variants in found.items():
+        figure(task, variants, out / f"{task}.png")
+    lines = [
+        "# SQL from scratch against SAC on dm_control",
+        "",
+        "Generated by `python benchmarks/learning.py --report-only` from the run folders under",
+        "`runs/` here (each holds its config.yaml, run.json with versions, eval.csv, metrics.csv).",
+        "Evaluation: deterministic (sampler noise xi = 0) unless the variant says otherwise,",
+        "5 episodes every 5k steps. Cells: mean +- sd over seeds (IQM [95% bootstrap CI], n).",
+        "`final/best`: last point of the mean curve over its best point (1.0 = no sag).",
+        "Wall-clock: 1 torch thread per run, two runs side by side on the 2-core machine.",
+        "",
+        "| task | variant | 20k | 50k | 100k | final/best | wall min | Q gap | spread | sat. |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for task in sorted(found):
+        lines.append(
+            f"| {task} | **SAC anchor** | {anchor_cell(task, 20_000)} | "
+            f"{anchor_cell(task, 60_000)} (60k) | {anchor_cell(task, 100_000)} | | | | | |"
+        )
+        for row in (r for r in rows if r["task"] == task):
+
+            def num(key: str, digits: int = 2, row: dict = row) -> str:
+                value = row.get(key)
+                return "-" if value is None else f"{value:.{digits}f}"
+
+            lines.append(
+                f"| {task} | {row['variant']} | "
+                + " | ".join(fmt_cell(row.get(str(s))) for s in CHECKPOINTS)
+                + f" | {num('final_over_best')} | {num('wall_min', 1)} | {num('q_gap_final', 1)}"
+                f" | {num('particle_std_final')} | {num('saturation_final')} |"
+            )
+    lines += ["", *[f"![{task}]({task}.png)" for task in sorted(found)], ""]
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "README.md").write_text("\n".join(lines))
+    (out / "summary.json").write_text(json.dumps(rows, indent=2))
+    print(f"learning: report {out / 'README.md'} ({len(rows)} variants)")
+    return {"rows": rows}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args, overrides = parse(sys.argv[1:] if argv is None else argv)
+    if not args.report_only:
+        train(args, overrides)
+    report(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
