@@ -28,3 +28,15 @@ def pretrained(workdir):
     ]
     assert main(argv) == 0
     return workdir
+
+
+@pytest.fixture(params=["reference", "fast"])
+def agent_class(request):
+    """Each SQL implementation in turn: a test of behaviour holds for both."""
+    if request.param == "fast":
+        from skilltransfer.agent.fast.agent import FastSQLAgent
+
+        return FastSQLAgent
+    from skilltransfer.agent.sql import SQLAgent
+
+    return SQLAgent

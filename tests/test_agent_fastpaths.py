@@ -10,7 +10,8 @@
 import numpy as np
 import torch
 
-from skilltransfer.agent.sql import SQLAgent, SQLConfig
+from skilltransfer.agent.config import SQLConfig
+from skilltransfer.agent.fast.agent import FastSQLAgent
 from skilltransfer.replay import ReplayBuffer
 
 
@@ -27,8 +28,8 @@ def transitions(n, obs_dim=3, act_dim=2, seed=0):
 
 
 def test_numpy_act_equals_torch_forward_and_follows_updates():
-    agent = SQLAgent(3, 2, SQLConfig(batch_size=16), seed=0)
-    twin = SQLAgent(3, 2, SQLConfig(batch_size=16), seed=0)
+    agent = FastSQLAgent(3, 2, SQLConfig(batch_size=16), seed=0)
+    twin = FastSQLAgent(3, 2, SQLConfig(batch_size=16), seed=0)
     twin._numpy_act = False  # the torch path, same weights and generator
     obs = np.array([0.3, -1.0, 2.0])
     buffer = ReplayBuffer(100, 3, 2)
@@ -43,14 +44,14 @@ def test_numpy_act_equals_torch_forward_and_follows_updates():
             assert ours.dtype == np.float64
             np.testing.assert_allclose(ours, theirs, rtol=1e-5, atol=1e-6)
     # load_state copies into the parameters: the views see the new weights
-    other = SQLAgent(3, 2, SQLConfig(batch_size=16), seed=5)
+    other = FastSQLAgent(3, 2, SQLConfig(batch_size=16), seed=5)
     agent.load_state(*other.state())
     twin.load_state(*other.state())
     np.testing.assert_allclose(agent.act(obs, True), twin.act(obs, True), rtol=1e-5, atol=1e-6)
 
 
 def test_act_returns_a_fresh_array():
-    agent = SQLAgent(3, 2, SQLConfig(), seed=0)
+    agent = FastSQLAgent(3, 2, SQLConfig(), seed=0)
     first = agent.act(np.zeros(3))
     kept = first.copy()
     agent.act(np.ones(3))
@@ -59,7 +60,7 @@ def test_act_returns_a_fresh_array():
 
 def test_preallocated_noise_draws_the_same_numbers():
     config = SQLConfig(batch_size=8, value_particles=5, svgd_particles=4)
-    agent = SQLAgent(3, 2, config, seed=3)
+    agent = FastSQLAgent(3, 2, config, seed=3)
     buffer = agent._noise_buf
     uniform, noise = agent._uniform(5).clone(), agent._noise(4, 8)
     assert noise.data_ptr() == buffer.data_ptr()  # filled in place

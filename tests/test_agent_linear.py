@@ -3,8 +3,9 @@
 import pytest
 import torch
 
-from skilltransfer.agent import linear as layers
-from skilltransfer.agent.sql import SQLAgent, SQLConfig
+from skilltransfer.agent.config import SQLConfig
+from skilltransfer.agent.fast import linear as layers
+from skilltransfer.agent.fast.agent import FastSQLAgent
 
 needs_onednn = pytest.mark.skipif(
     not layers._onednn_works(), reason="this PyTorch has no usable oneDNN linear op"
@@ -72,7 +73,7 @@ def test_update_agrees_across_backends(backend):
     results = {}
     for name in ("blas", "onednn") if layers._onednn_works() else ("blas",):
         backend(name)
-        agent = SQLAgent(3, 2, SQLConfig(batch_size=16), seed=0)
+        agent = FastSQLAgent(3, 2, SQLConfig(batch_size=16), seed=0)
         results[name] = [agent.update(batch) for _ in range(3)]
     for losses in results.values():
         for mine, reference in zip(losses, results["blas"], strict=True):

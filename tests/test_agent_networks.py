@@ -4,11 +4,12 @@ formulation: one `nn.Sequential` over the concatenated [state, other]."""
 import pytest
 import torch
 
-from skilltransfer.agent import linear as layers
+from skilltransfer.agent.config import SQLConfig
+from skilltransfer.agent.fast import linear as layers
+from skilltransfer.agent.fast.agent import FastSQLAgent
+from skilltransfer.agent.fast.networks import QNetwork, Sampler
+from skilltransfer.agent.fast.optim import FlatParameters
 from skilltransfer.agent.kernel import svgd_direction
-from skilltransfer.agent.networks import QNetwork, Sampler
-from skilltransfer.agent.optim import FlatParameters
-from skilltransfer.agent.sql import SQLAgent, SQLConfig
 
 BACKENDS = ["blas", "onednn"] if layers._onednn_works() else ["blas"]
 
@@ -92,8 +93,10 @@ def test_sql_update_gradients_equal_autograd_on_its_losses():
     L_Q = 0.5 mean_B (Q(s, a) - y)^2,   L_f = -mean_B sum_U <phi(y), tanh(f(s, xi))>.
     """
     torch.manual_seed(1)
-    config = SQLConfig(hidden=[32, 32], batch_size=8, value_particles=5, svgd_particles=6)
-    agent = SQLAgent(3, 2, config, seed=0)
+    config = SQLConfig(
+        hidden=[32, 32], batch_size=8, value_particles=5, svgd_particles=6, reward_scale=1.0
+    )
+    agent = FastSQLAgent(3, 2, config, seed=0)
     batch = {
         "obs": torch.randn(8, 3),
         "action": torch.rand(8, 2) * 2 - 1,
@@ -128,7 +131,7 @@ def test_sql_update_gradients_equal_autograd_on_its_losses():
 
     # The sampler's gradient was taken before its own step, at its initial parameters,
     # against the Q after its step: rebuild phi from those and compare.
-    fresh = SQLAgent(3, 2, config, seed=0)  # the same initial sampler
+    fresh = FastSQLAgent(3, 2, config, seed=0)  # the same initial sampler
     fixed = fresh.sampler(batch["obs"], noise[:3])
     grad_q = agent.q.action_gradient(batch["obs"], fixed)
     actions, sampler_params = plain(fresh.sampler, batch["obs"], noise[3:])

@@ -3,8 +3,8 @@
 import pytest
 import torch
 
-from skilltransfer.agent.networks import QNetwork
-from skilltransfer.agent.optim import Adam, FlatParameters
+from skilltransfer.agent.fast.networks import QNetwork
+from skilltransfer.agent.fast.optim import Adam, FlatParameters
 
 
 def test_flat_parameters_are_views_that_survive_load_state_dict():

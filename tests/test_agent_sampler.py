@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from skilltransfer.agent.sql import SQLAgent, SQLConfig
+from skilltransfer.agent.config import SQLConfig
 
 MODES, WIDTH = torch.tensor([-0.5, 0.5]), 0.25
 
@@ -40,10 +40,10 @@ def exact_bin_probabilities(edges: np.ndarray, alpha: float) -> np.ndarray:
     return p / p.sum()
 
 
-def train_sampler(alpha: float, seed: int, steps: int = 2000) -> np.ndarray:
+def train_sampler(agent_class, alpha: float, seed: int, steps: int = 2000) -> np.ndarray:
     torch.set_num_threads(1)
     config = SQLConfig(hidden=[64, 64], sampler_lr=3e-3, alpha=alpha, svgd_particles=32)
-    agent = SQLAgent(obs_dim=1, act_dim=1, config=config, seed=seed)
+    agent = agent_class(obs_dim=1, act_dim=1, config=config, seed=seed)
     obs = torch.zeros(64, 1)
     for _ in range(steps):
         agent.sampler_step(obs, gradient_of(lambda o, a: alpha * bimodal_energy(o, a)))
@@ -51,9 +51,9 @@ def train_sampler(alpha: float, seed: int, steps: int = 2000) -> np.ndarray:
 
 
 @pytest.mark.parametrize("seed", [0, 2])
-def test_sampler_matches_bimodal_density_on_the_box(seed):
+def test_sampler_matches_bimodal_density_on_the_box(agent_class, seed):
     # Q = alpha * E, so the target exp(Q / alpha) is the same mixture at any alpha.
-    samples = train_sampler(alpha=1.0, seed=seed)
+    samples = train_sampler(agent_class, alpha=1.0, seed=seed)
     edges = np.linspace(-1, 1, 41)
     empirical = np.histogram(samples, edges)[0] / len(samples)
     tv = 0.5 * np.abs(empirical - exact_bin_probabilities(edges, 1.0)).sum()
@@ -62,7 +62,7 @@ def test_sampler_matches_bimodal_density_on_the_box(seed):
     assert np.all(np.abs(samples) < 1)
 
 
-def test_temperature_sharpens_the_policy():
+def test_temperature_sharpens_the_policy(agent_class):
     """Same Q, smaller alpha: exp(Q / alpha) is narrower, and so is the sampler."""
 
     def unimodal(obs, actions):
@@ -72,7 +72,7 @@ def test_temperature_sharpens_the_policy():
     for alpha in (1.0, 0.25):
         torch.set_num_threads(1)
         config = SQLConfig(hidden=[64, 64], sampler_lr=3e-3, alpha=alpha, svgd_particles=32)
-        agent = SQLAgent(obs_dim=1, act_dim=1, config=config, seed=0)
+        agent = agent_class(obs_dim=1, act_dim=1, config=config, seed=0)
         for _ in range(1000):
             agent.sampler_step(torch.zeros(64, 1), gradient_of(unimodal))
         samples = agent.sample_actions(torch.zeros(100, 1), 100).reshape(-1).numpy()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from skilltransfer.agent.sql import SQLAgent, SQLConfig
+from skilltransfer.agent.config import SQLConfig
 from skilltransfer.replay import ReplayBuffer
 
 
@@ -29,9 +29,9 @@ def batch(reward: float, discount: float, size: int = 8) -> dict[str, torch.Tens
 
 
 @pytest.mark.parametrize("discount", [0.0, 1.0])
-def test_td_target_termination_stops_bootstrap_truncation_keeps_it(discount):
+def test_td_target_termination_stops_bootstrap_truncation_keeps_it(agent_class, discount):
     config = SQLConfig(alpha=0.5, reward_scale=3.0, gamma=0.9)
-    agent = SQLAgent(3, 2, config, seed=0)
+    agent = agent_class(3, 2, config, seed=0)
     constant(agent.q, 1.0)
     constant(agent.q_target, 2.0)
     losses = agent.update(batch(reward=0.5, discount=discount))
@@ -41,8 +41,8 @@ def test_td_target_termination_stops_bootstrap_truncation_keeps_it(discount):
     assert float(losses["q_loss"]) == pytest.approx(0.5 * (1.0 - target) ** 2, rel=1e-5)
 
 
-def test_hard_target_copy_every_n_updates_and_polyak():
-    agent = SQLAgent(3, 2, SQLConfig(target_update_interval=3), seed=0)
+def test_hard_target_copy_every_n_updates_and_polyak(agent_class):
+    agent = agent_class(3, 2, SQLConfig(target_update_interval=3), seed=0)
     b = batch(1.0, 1.0)
     before = [p.clone() for p in agent.q_target.parameters()]
     for _ in range(2):
@@ -51,47 +51,50 @@ def test_hard_target_copy_every_n_updates_and_polyak():
     agent.update(b)
     assert all(torch.equal(a, p) for a, p in zip(agent.q.parameters(), agent.q_target.parameters()))
 
-    polyak = SQLAgent(3, 2, SQLConfig(tau=0.1), seed=0)
+    polyak = agent_class(3, 2, SQLConfig(tau=0.1), seed=0)
     old_target = [p.clone() for p in polyak.q_target.parameters()]
     polyak.update(b)
     for target, old, online in zip(polyak.q_target.parameters(), old_target, polyak.q.parameters()):
         torch.testing.assert_close(target, old + 0.1 * (online - old))
 
 
-def run_updates(seed: int, n: int = 50) -> list[float]:
+def run_updates(agent_class, seed: int, n: int = 50) -> list[float]:
     rng = np.random.default_rng(0)
     buffer = ReplayBuffer(500, 3, 2, seed=seed)
     for _ in range(300):
         buffer.add(rng.normal(size=3), rng.uniform(-1, 1, 2), rng.normal(), rng.normal(size=3), 1.0)
-    agent = SQLAgent(3, 2, SQLConfig(batch_size=32), seed=seed)
+    agent = agent_class(3, 2, SQLConfig(batch_size=32), seed=seed)
     return [float(agent.update(buffer.sample(32))["q_loss"]) for _ in range(n)]
 
 
-def test_fixed_seed_gives_identical_losses():
-    assert run_updates(seed=7) == run_updates(seed=7)
-    assert run_updates(seed=7) != run_updates(seed=8)
+def test_fixed_seed_gives_identical_losses(agent_class):
+    assert run_updates(agent_class, seed=7) == run_updates(agent_class, seed=7)
+    assert run_updates(agent_class, seed=7) != run_updates(agent_class, seed=8)
 
 
-def test_q_update_does_not_touch_the_sampler_and_svgd_does_not_touch_q():
-    agent = SQLAgent(3, 2, SQLConfig(), seed=0)
+def test_q_update_does_not_touch_the_sampler_and_svgd_does_not_touch_q(agent_class):
+    agent = agent_class(3, 2, SQLConfig(), seed=0)
     q_before = [p.clone() for p in agent.q.parameters()]
     sampler_before = [p.clone() for p in agent.sampler.parameters()]
-    agent.sampler_step(torch.zeros(4, 3), agent.q.action_gradient)
+    agent.sampler_step(torch.zeros(4, 3), agent.energy_gradient)
     assert all(torch.equal(a, p) for a, p in zip(q_before, agent.q.parameters()))
-    assert torch.count_nonzero(agent.q_flat.grad) == 0
+    if hasattr(agent, "q_flat"):  # fast path: Q's gradients live in one flat vector
+        assert torch.count_nonzero(agent.q_flat.grad) == 0
+    else:
+        assert all(p.grad is None or not p.grad.any() for p in agent.q.parameters())
     assert not all(torch.equal(a, p) for a, p in zip(sampler_before, agent.sampler.parameters()))
 
 
-def test_state_round_trip_resumes_exactly():
+def test_state_round_trip_resumes_exactly(agent_class):
     rng = np.random.default_rng(0)
     buffer = ReplayBuffer(200, 3, 2, seed=0)
     for _ in range(200):
         buffer.add(rng.normal(size=3), rng.uniform(-1, 1, 2), rng.normal(), rng.normal(size=3), 1.0)
-    first = SQLAgent(3, 2, SQLConfig(batch_size=16), seed=0)
+    first = agent_class(3, 2, SQLConfig(batch_size=16), seed=0)
     for _ in range(5):
         first.update(buffer.sample(16))
     tensors, extra = first.state()
-    second = SQLAgent(3, 2, SQLConfig(batch_size=16), seed=99)
+    second = agent_class(3, 2, SQLConfig(batch_size=16), seed=99)
     second.load_state(tensors, extra)
     assert second.updates == 5
     b = buffer.sample(16)
@@ -100,8 +103,8 @@ def test_state_round_trip_resumes_exactly():
         torch.testing.assert_close(a, p)
 
 
-def test_deterministic_action_freezes_noise():
-    agent = SQLAgent(3, 2, SQLConfig(), seed=0)
+def test_deterministic_action_freezes_noise(agent_class):
+    agent = agent_class(3, 2, SQLConfig(), seed=0)
     obs = np.ones(3)
     assert np.array_equal(agent.act(obs, deterministic=True), agent.act(obs, deterministic=True))
     assert not np.array_equal(agent.act(obs), agent.act(obs))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from skilltransfer.agent.sql import soft_value
+from skilltransfer.agent.common import soft_value
 
 
 def exact_soft_value(c: float, centre: np.ndarray, alpha: float) -> float:

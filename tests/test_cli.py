@@ -49,7 +49,9 @@ def test_pretrain_then_evaluate(workdir, capsys):
     assert (run / "config.yaml").read_text().count("task: multigoal") == 1
     assert json.loads((run / "run.json").read_text())["checkpoint"] == "tiny@v1"
     evals = (run / "eval.csv").read_text().splitlines()
-    assert evals[0] == "env_steps,return_mean,return_std,episodes"
+    assert evals[0].startswith("env_steps,return_mean,return_std,episodes,wall_s,q_eval")
+    info = json.loads((run / "run.json").read_text())
+    assert info["agent_impl"]["impl"] == "fast"  # auto, on the CPU, at the defaults
     assert [row.split(",")[0] for row in evals[1:]] == ["0", "100", "120"]
     assert (run / "metrics.csv").read_text().splitlines()[0].startswith("env_steps,updates")
     assert (workdir / "checkpoints" / "tiny").is_dir()

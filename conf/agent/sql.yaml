@@ -13,3 +13,7 @@ svgd_particles: 16      # M sampler particles per state (fixed + updated)
 kernel_update_ratio: 0.5
 target_update_interval: 1000   # hard copy every N updates ...
 tau: 0.0                # ... unless tau > 0: Polyak averaging every update
+impl: auto              # reference (autograd, the spec) | fast (hand-written, CPU) | auto
+double_q: false         # clipped double Q: min of two Q networks in target and SVGD energy
+anneal_updates: 0       # fine-tuning schedule: alpha -> alpha_final over N updates; 0 = off
+alpha_final: 1.0e-3

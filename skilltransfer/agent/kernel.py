@@ -22,9 +22,12 @@ def _squared_distances(fixed: torch.Tensor, updated: torch.Tensor) -> torch.Tens
 
 
 def _bandwidth(dist_sq: torch.Tensor, num_fixed: int, min_bandwidth: float) -> torch.Tensor:
-    """h = median_{x, y} ||x - y||^2 / log F per state (lower median), floored: (B,)."""
+    """h = median_{x, y} ||x - y||^2 / log F per state (lower median), floored: (B,).
+
+    log F is taken at F >= 2: the fine-tuning schedule ends at one fixed particle (log 1 = 0).
+    """
     median_sq = dist_sq.detach().flatten(1).median(dim=1).values
-    return (median_sq / math.log(num_fixed)).clamp_min_(min_bandwidth)
+    return (median_sq / math.log(max(num_fixed, 2))).clamp_min_(min_bandwidth)
 
 
 def rbf_kernel(

@@ -1,4 +1,9 @@
-"""Soft Q-Learning (Haarnoja, Tang, Abbeel, Levine, ICML 2017), readable in one sitting.
+"""Soft Q-Learning (Haarnoja, Tang, Abbeel, Levine, ICML 2017): the reference implementation.
+
+This file is the spec: nn.Sequential networks, torch.optim.Adam and autograd, one update read
+top to bottom, each loss under the paper's equation. `skilltransfer.agent.fast` computes the
+same update with hand-written backward passes (faster on a CPU); `tests/test_agent_equivalence`
+holds the two to the same losses and parameters.
 
 The policy is the energy-based model pi(a|s) = exp((Q(s, a) - V(s)) / alpha) on the action box
 A = (-1, 1)^d, with the soft value V(s) = alpha log integral_A exp(Q(s, a') / alpha) da'.
@@ -16,67 +21,56 @@ No density of the pre-tanh variable is ever used, so the log(1 - a^2) Jacobian t
 reference codes add to log p has no place here. `tests/test_agent_sampler.py` proves the
 formulation: the sampler trained on a fixed bimodal energy matches exp(E / alpha) on A.
 
-Gradients are written by hand (`skilltransfer.agent.networks`: three backward passes of known
-shape, each a few products; the losses below name the gradient each one feeds), and each
-network's parameters live in one flat vector that a single Adam step updates
-(`skilltransfer.agent.optim`). The agent knows tensors only: it takes batches and returns
-losses, and saves/loads its state as flat dicts of tensors plus JSON-able extras.
+Options beyond the paper: clipped double Q (`double_q`, softlearning's SQL: the minimum of two
+Q networks in the target and in the SVGD energy), Polyak targets (`tau`), and the paper's
+fine-tuning schedule (`anneal_updates`: alpha and the fixed particles annealed).
 """
 
 from __future__ import annotations
 
 import copy
-import math
-from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import torch
+from torch import nn
 
-from skilltransfer.agent.allocator import keep_freed_memory
-from skilltransfer.agent.kernel import svgd_direction
-from skilltransfer.agent.networks import QNetwork, Sampler
-from skilltransfer.agent.optim import Adam, FlatParameters
+from skilltransfer.agent.common import (
+    agent_state,
+    check_config,
+    init_generator,
+    init_mlp_,
+    load_agent_state,
+    mlp,
+    schedule,
+    soft_value,
+)
+from skilltransfer.agent.config import SQLConfig
+from skilltransfer.agent.kernel import rbf_kernel
 
-
-@dataclass
-class SQLConfig:
-    """Hyperparameters; defaults are the authors' MuJoCo settings (see sql-reference.md)."""
-
-    hidden: list[int] = field(default_factory=lambda: [128, 128])
-    q_lr: float = 3e-4
-    sampler_lr: float = 3e-4
-    gamma: float = 0.99
-    alpha: float = 1.0  # temperature
-    reward_scale: float = 1.0
-    batch_size: int = 128
-    value_particles: int = 16  # K: uniform samples for the soft value
-    svgd_particles: int = 16  # M: sampler particles per state, fixed + updated
-    kernel_update_ratio: float = 0.5  # fraction of the M particles that are "fixed"
-    target_update_interval: int = 1000  # hard copy every N updates (used when tau == 0)
-    tau: float = 0.0  # Polyak rate per update; > 0 replaces the hard copy
-
-    @classmethod
-    def from_dict(cls, values: dict) -> SQLConfig:
-        known = {f for f in cls.__dataclass_fields__}
-        return cls(**{k: v for k, v in values.items() if k in known})
-
-    def to_dict(self) -> dict:
-        return asdict(self)
+__all__ = ["SQLAgent", "SQLConfig", "PairMLP"]
 
 
-def soft_value(q_values: torch.Tensor, alpha: float, act_dim: int) -> torch.Tensor:
-    """Importance-sampled soft value with the uniform proposal 2^-d on the box, over dim -1:
+class PairMLP(nn.Module):
+    """An MLP over [state, x]: Q(s, a) with x an action, or f(s, xi) with x the sampler's noise.
 
-    V = alpha * (logsumexp_k(Q(s, a_k) / alpha) - log K + d log 2),  a_k ~ U(-1, 1)^d.
+    Leading shapes broadcast, so one state can meet many actions: (B, 1, ds) with (K, da)
+    gives (B, K, out).
     """
-    num = q_values.shape[-1]
-    return alpha * (
-        torch.logsumexp(q_values / alpha, dim=-1) - math.log(num) + act_dim * math.log(2.0)
-    )
+
+    def __init__(self, obs_dim: int, other_dim: int, hidden: list[int], out_dim: int) -> None:
+        super().__init__()
+        self.net = mlp(obs_dim + other_dim, hidden, out_dim)
+
+    def forward(self, obs: torch.Tensor, other: torch.Tensor) -> torch.Tensor:
+        lead = torch.broadcast_shapes(obs.shape[:-1], other.shape[:-1])
+        x = torch.cat([obs.expand(*lead, -1), other.expand(*lead, -1)], dim=-1)
+        return self.net(x)
 
 
 class SQLAgent:
-    """Soft Q network, its target, the sampling network and their optimisers."""
+    """Soft Q network(s), their targets, the sampling network and their optimisers."""
+
+    impl = "reference"
 
     def __init__(
         self,
@@ -86,88 +80,44 @@ class SQLAgent:
         seed: int = 0,
         device: str | torch.device = "cpu",
     ) -> None:
+        check_config(config)
         self.obs_dim, self.act_dim, self.config = obs_dim, act_dim, config
         self.device = torch.device(device)
-        if self.device.type == "cpu":
-            keep_freed_memory()  # no page faults on the update's activations (allocator.py)
-        torch.manual_seed(seed)  # network initialisation
-        self.q = QNetwork(obs_dim, act_dim, config.hidden).to(self.device)
-        self.q_target = copy.deepcopy(self.q)
-        self.sampler = Sampler(obs_dim, act_dim, config.hidden).to(self.device)
-        self.q_flat, self.q_target_flat, self.sampler_flat = (
-            FlatParameters(net) for net in (self.q, self.q_target, self.sampler)
-        )
-        self.q_optim = Adam(self.q_flat, config.q_lr)
-        self.sampler_optim = Adam(self.sampler_flat, config.sampler_lr)
+        init = init_generator(seed)
+        hidden = list(config.hidden)
+        self.q = PairMLP(obs_dim, act_dim, hidden, 1)
+        self.sampler = PairMLP(obs_dim, act_dim, hidden, act_dim)
+        nets = [self.q, self.sampler]
+        if config.double_q:
+            self.q2 = PairMLP(obs_dim, act_dim, hidden, 1)
+            nets.append(self.q2)
+        for net in nets:  # in this order, so q and sampler start alike with or without q2
+            init_mlp_(net.net, init)
+            net.to(self.device)
+        self.q_target = copy.deepcopy(self.q).requires_grad_(False)
+        self.q_optim = torch.optim.Adam(self.q.parameters(), lr=config.q_lr)
+        self.sampler_optim = torch.optim.Adam(self.sampler.parameters(), lr=config.sampler_lr)
+        if config.double_q:
+            self.q2_target = copy.deepcopy(self.q2).requires_grad_(False)
+            self.q2_optim = torch.optim.Adam(self.q2.parameters(), lr=config.q_lr)
         # One generator for all of the agent's noise, so a seed fixes every loss.
         self.generator = torch.Generator(self.device).manual_seed(seed)
         self.updates = 0
-        self.num_fixed = max(1, int(round(config.svgd_particles * config.kernel_update_ratio)))
-        if self.num_fixed >= config.svgd_particles:
-            raise ValueError("kernel_update_ratio leaves no updated particles")
-        # Noise buffers, refilled in place by every update (the same draws as torch.rand /
-        # torch.randn of these shapes, so preallocating leaves the random stream unchanged).
-        # The SVGD noise is particle-major, (M, B, d): each particle's rows are contiguous.
-        self._uniform_buf = torch.empty(config.value_particles, act_dim, device=self.device)
-        self._noise_buf = torch.empty(
-            config.svgd_particles, config.batch_size, act_dim, device=self.device
-        )
-        # Acting input [obs, xi], preallocated. On the CPU the sampler's forward pass for one
-        # state runs in NumPy on views of its parameters: a 1-row MLP is ~10 small calls, and
-        # NumPy's per-call cost is a fraction of torch's (measured 6.6 vs 16 us per action, against
-        # a 23 us cheetah step; docs/performance.md). The noise still comes from the agent's
-        # generator, so actions match the torch path draw for draw.
-        self._act_in = torch.zeros(obs_dim + act_dim, device=self.device)
-        self._act_noise = self._act_in[obs_dim:]
-        self._numpy_act = self.device.type == "cpu"
-        if self._numpy_act:
-            self._act_np = self._act_in.numpy()
-            self._sampler_np: list[tuple[np.ndarray, np.ndarray]] = []
-            self._sampler_ptrs: list[int] = []
-            self._sampler_params = list(self.sampler.parameters())
 
     # Acting ------------------------------------------------------------------------------
+    @torch.inference_mode()
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
-        """One action for one observation; deterministic freezes the noise xi at zero.
+        """One action a = tanh(f(s, xi)), xi ~ N(0, I); deterministic freezes xi at zero.
 
         Returns a new float64 array (callers keep it, e.g. in the replay buffer).
         """
-        if not self._numpy_act:
-            return self._act_torch(obs, deterministic)
         if deterministic:
-            self._act_noise.zero_()
+            noise = torch.zeros(self.act_dim, device=self.device)
         else:
-            self._act_noise.normal_(generator=self.generator)  # no autograd: a plain buffer
-        x = self._act_np
-        x[: self.obs_dim] = obs
-        *hidden, (weight_out, bias_out) = self._sampler_views()
-        h = x
-        for weight, bias in hidden:
-            h = weight @ h
-            h += bias
-            np.maximum(h, 0.0, out=h)
-        out = weight_out @ h
-        out += bias_out
-        return np.tanh(out, out=out).astype(np.float64)
-
-    @torch.inference_mode()
-    def _act_torch(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
-        """`act` through torch, for devices whose memory NumPy cannot see."""
-        if deterministic:
-            self._act_noise.zero_()
-        else:
-            self._act_noise.normal_(generator=self.generator)
-        self._act_in[: self.obs_dim].copy_(torch.as_tensor(obs, dtype=torch.float32))
-        action = self.sampler(self._act_in[None, : self.obs_dim], self._act_noise[None])
-        return action[0].cpu().numpy().astype(np.float64)
-
-    def _sampler_views(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """NumPy views of the sampler's parameters, rebuilt if any parameter got new storage
-        (e.g. `param.data = ...`; every update here is in place, so normally never)."""
-        pointers = [p.data_ptr() for p in self._sampler_params]
-        if pointers != self._sampler_ptrs:
-            self._sampler_np, self._sampler_ptrs = self.sampler.numpy_views(), pointers
-        return self._sampler_np
+            noise = torch.randn(self.act_dim, generator=self.generator, device=self.device)
+        state = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
+        action = torch.tanh(self.sampler(state, noise))
+        return action.cpu().numpy().astype(np.float64)
 
     @torch.inference_mode()
     def sample_actions(
@@ -177,17 +127,13 @@ class SQLAgent:
 
         With `generator`, the noise comes from it and the agent's own stream is untouched.
         """
-        if generator is None:
-            noise = self._noise(num, obs.shape[0])
-        else:
-            shape = (num, obs.shape[0], self.act_dim)
-            noise = torch.randn(shape, generator=generator, device=self.device)
-        return self.sampler(obs, noise).transpose(0, 1)
+        noise = self._noise(num, obs.shape[0], generator)  # (num, B, d)
+        return torch.tanh(self.sampler(obs, noise)).transpose(0, 1)
 
     @torch.inference_mode()
     def q_values(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """Q(s, a) for matching rows: (B, obs_dim), (B, act_dim) -> (B,)."""
-        return self.q(obs, actions)
+        """Q(s, a) for matching rows (the minimum of both with double Q): (B,)."""
+        return self._q_min(obs, actions, target=False).squeeze(-1)
 
     # Learning ----------------------------------------------------------------------------
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -197,102 +143,139 @@ class SQLAgent:
         Returns detached scalar tensors (no host sync here).
         """
         cfg = self.config
+        alpha, num_fixed = schedule(cfg, self.updates)
         obs, action = batch["obs"], batch["action"]
 
-        # Q: y = reward_scale * r + gamma * discount * V(s'), loss L = 0.5 mean_B (Q(s, a) - y)^2
-        uniform = self._uniform(cfg.value_particles)  # (K, d), shared by the batch
-        q_next = self.q_target(batch["next_obs"].unsqueeze(1), uniform)  # (B, K)
-        v_next = soft_value(q_next, cfg.alpha, self.act_dim)
-        target = cfg.reward_scale * batch["reward"] + cfg.gamma * batch["discount"] * v_next
-        q_pred, trace = self.q.traced(obs, action)  # (B, 1)
-        td_error = q_pred.squeeze(-1) - target
-        q_loss = 0.5 * td_error.square().mean()
-        # dL/dQ = (Q - y) / B, back through Q into its parameters' gradients
-        trace.backward((td_error / obs.shape[0]).unsqueeze(-1), self.q_flat.grads, False)
-        self.q_optim.step()
+        # Soft value of the next state by importance sampling with the uniform proposal
+        # (eq. 10 with q_a' = 2^-d), K samples shared by the batch:
+        #   V(s') = alpha log E_{a'~U}[exp(Q_target(s', a') / alpha) / q(a')]
+        uniform = self._uniform(cfg.value_particles)  # (K, d)
+        with torch.no_grad():
+            q_next = self._q_min(batch["next_obs"].unsqueeze(1), uniform, target=True)
+            v_next = soft_value(q_next.squeeze(-1), alpha, self.act_dim)  # (B,)
+            # soft Bellman target (eq. 11): y = reward_scale r + gamma (1 - done) V(s')
+            target = cfg.reward_scale * batch["reward"] + cfg.gamma * batch["discount"] * v_next
 
-        phi = self.sampler_step(obs, self.q.action_gradient)  # the Q just updated
+        # J_Q = E[0.5 (Q(s, a) - y)^2] (eq. 11), for each Q network
+        q_pred = self.q(obs, action).squeeze(-1)
+        q_loss = 0.5 * (q_pred - target).square().mean()
+        self._step(self.q_optim, q_loss)
+        if cfg.double_q:
+            q2_loss = 0.5 * (self.q2(obs, action).squeeze(-1) - target).square().mean()
+            self._step(self.q2_optim, q2_loss)
+
+        phi = self.sampler_step(obs, self.energy_gradient, alpha, num_fixed)  # the Q just updated
 
         self.updates += 1
-        self._update_target()
+        self._update_targets()
         return {
-            "q_loss": q_loss,
-            "q_mean": q_pred.mean(),
+            "q_loss": q_loss.detach(),
+            "q_mean": q_pred.detach().mean(),
             "v_next": v_next.mean(),
             "svgd_norm": phi.norm(dim=-1).mean(),
         }
 
-    def sampler_step(self, obs: torch.Tensor, energy_gradient) -> torch.Tensor:
+    def sampler_step(
+        self,
+        obs: torch.Tensor,
+        energy_gradient,
+        alpha: float | None = None,
+        num_fixed: int | None = None,
+    ) -> torch.Tensor:
         """One amortised SVGD step of the sampler towards exp(E(s, a) / alpha) on the box.
 
         `energy_gradient(obs, actions)` is grad_a E(s, a) for obs (B, obs_dim) and actions
-        (F, B, d) (Q's `action_gradient`; any callable, so tests can use a known energy). The
-        updated particles y move along phi(y); the sampler's parameters get the
-        vector-Jacobian product -(d y / d params)^T phi, averaged over states (so Adam ascends).
-        Returns phi, (B, U, d).
+        (F, B, d) (Q's here; any callable, so tests can use a known energy). Returns phi,
+        (B, U, d).
         """
         cfg = self.config
-        batch = obs.shape[0]
-        noise = self._noise(cfg.svgd_particles, batch)  # (M, B, d)
-        particles, trace = self.sampler.traced(obs, noise)  # all M particles in one pass
-        particles = torch.tanh_(particles)
-        fixed, updated = particles[: self.num_fixed], particles[self.num_fixed :]  # (F|U, B, d)
+        if alpha is None or num_fixed is None:
+            alpha, num_fixed = schedule(cfg, self.updates)
+        noise = self._noise(cfg.svgd_particles, obs.shape[0])  # (M, B, d)
+        particles = torch.tanh(self.sampler(obs, noise))  # a = tanh(f(s, xi)): (M, B, d)
+        # Fixed particles x only steer (no gradient); the updated ones y are moved.
+        fixed, updated = particles[:num_fixed].detach(), particles[num_fixed:]
         grad_q = energy_gradient(obs, fixed)  # grad_x Q(s, x) at the fixed particles
-        # phi(y) = mean_x [k(x, y) grad_x Q(s, x) + alpha grad_x k(x, y)]   (state-major views)
-        phi = svgd_direction(
-            fixed.transpose(0, 1), grad_q.transpose(0, 1), updated.transpose(0, 1), cfg.alpha
-        )
-        # Loss -mean_B <phi, y> with phi constant: dL/df = -(phi / B) * (1 - tanh(f)^2)
-        grad_pre = phi.transpose(0, 1) * (updated.square().sub_(1.0).div_(batch))
-        # Fixed particles only steer: the backward pass runs through the updated ones alone.
-        trace.particles(self.num_fixed).backward(grad_pre, self.sampler_flat.grads, False)
-        self.sampler_optim.step()
+
+        # SVGD direction (eq. 13), per state, with the RBF kernel k of `rbf_kernel`:
+        #   phi(y) = mean_x [ k(x, y) grad_x Q(s, x) + alpha grad_x k(x, y) ]
+        x, y = fixed.transpose(0, 1), updated.detach().transpose(0, 1)  # (B, F|U, d)
+        kernel, grad_kernel, _ = rbf_kernel(x, y)  # (B, F, U), (B, F, U, d)
+        phi = (
+            kernel.unsqueeze(-1) * grad_q.transpose(0, 1).unsqueeze(2) + alpha * grad_kernel
+        ).mean(dim=1)  # (B, U, d)
+
+        # Amortised SVGD (eq. 14): move the sampler's output along phi, i.e. ascend
+        #   sum_y <phi(y), f_theta(s, xi_y)> with phi held constant, averaged over states.
+        sampler_loss = -(phi.transpose(0, 1) * updated).sum() / obs.shape[0]
+        self._step(self.sampler_optim, sampler_loss)
         return phi
 
-    def _update_target(self) -> None:
-        cfg = self.config
-        if cfg.tau > 0:
-            self.q_target_flat.data.lerp_(self.q_flat.data, cfg.tau)
-        elif self.updates % cfg.target_update_interval == 0:
-            self.q_target_flat.data.copy_(self.q_flat.data)
+    def energy_gradient(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """grad_a Q(s, a) at the (F, B, d) fixed particles; with double Q, of min(Q1, Q2)."""
+        actions = actions.detach().requires_grad_(True)
+        q = self._q_min(obs, actions, target=False)
+        (grad,) = torch.autograd.grad(q.sum(), actions)
+        return grad
 
-    def _noise(self, num: int, batch: int) -> torch.Tensor:
-        """xi ~ N(0, I) of shape (num, batch, d), in the preallocated buffer when it fits."""
-        buf = self._noise_buf
-        if buf.shape[0] == num and buf.shape[1] == batch:
-            return buf.normal_(generator=self.generator)
-        return torch.randn(num, batch, self.act_dim, generator=self.generator, device=self.device)
+    def _q_min(self, obs: torch.Tensor, actions: torch.Tensor, target: bool) -> torch.Tensor:
+        """Q(s, a), or min(Q1, Q2)(s, a) with double Q (clipped double Q), of the online or
+        the target networks."""
+        q1, q2 = (self.q_target, getattr(self, "q2_target", None)) if target else (
+            self.q, getattr(self, "q2", None)
+        )  # fmt: skip
+        value = q1(obs, actions)
+        return torch.minimum(value, q2(obs, actions)) if q2 is not None else value
+
+    @staticmethod
+    def _step(optim: torch.optim.Optimizer, loss: torch.Tensor) -> None:
+        optim.zero_grad(set_to_none=True)
+        loss.backward()
+        optim.step()
+
+    @torch.no_grad()
+    def _update_targets(self) -> None:
+        """theta_target <- tau theta + (1 - tau) theta_target every update, or a hard copy every
+        `target_update_interval` updates when tau == 0 (the authors' code)."""
+        cfg = self.config
+        pairs = [(self.q, self.q_target)]
+        if cfg.double_q:
+            pairs.append((self.q2, self.q2_target))
+        for online, target in pairs:
+            for p, p_target in zip(online.parameters(), target.parameters()):
+                if cfg.tau > 0:
+                    p_target.lerp_(p, cfg.tau)
+                elif self.updates % cfg.target_update_interval == 0:
+                    p_target.copy_(p)
+
+    def _noise(
+        self, num: int, batch: int, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
+        """xi ~ N(0, I) of shape (num, batch, d): particle-major, as the fast path draws it."""
+        generator = generator or self.generator
+        return torch.randn(num, batch, self.act_dim, generator=generator, device=self.device)
 
     def _uniform(self, num: int) -> torch.Tensor:
         """(num, d) uniform on the box [-1, 1]^d."""
-        buf = self._uniform_buf if self._uniform_buf.shape[0] == num else None
-        u = torch.rand(num, self.act_dim, generator=self.generator, device=self.device, out=buf)
+        u = torch.rand(num, self.act_dim, generator=self.generator, device=self.device)
         return u.mul_(2.0).sub_(1.0)
 
     # State -------------------------------------------------------------------------------
-    def modules(self) -> dict[str, torch.nn.Module]:
-        return {"q": self.q, "q_target": self.q_target, "sampler": self.sampler}
+    def modules(self) -> dict[str, nn.Module]:
+        out = {"q": self.q, "q_target": self.q_target, "sampler": self.sampler}
+        if self.config.double_q:
+            out.update(q2=self.q2, q2_target=self.q2_target)
+        return out
 
-    def optimizers(self) -> dict[str, Adam]:
-        return {"q_optim": self.q_optim, "sampler_optim": self.sampler_optim}
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        out = {"q_optim": self.q_optim, "sampler_optim": self.sampler_optim}
+        if self.config.double_q:
+            out["q2_optim"] = self.q2_optim
+        return out
 
     def state(self) -> tuple[dict[str, torch.Tensor], dict]:
-        """Everything needed to resume: flat tensors (networks, optimiser moments, RNG) plus
-        JSON-able extras (optimiser hyperparameters, update count)."""
-        tensors: dict[str, torch.Tensor] = {}
-        for name, module in self.modules().items():
-            for key, value in module.state_dict().items():
-                # clone: a snapshot must not alias live tensors that later updates change
-                tensors[f"{name}/{key}"] = value.detach().cpu().clone()
-        extra: dict = {"updates": self.updates, "param_groups": {}}
-        for name, optim in self.optimizers().items():
-            state = optim.state_dict()
-            for index, slots in state["state"].items():
-                for key, value in slots.items():
-                    tensors[f"{name}/{index}/{key}"] = torch.as_tensor(value).detach().cpu().clone()
-            extra["param_groups"][name] = state["param_groups"]
-        tensors["generator"] = self.generator.get_state()
-        return tensors, extra
+        """Tensors and JSON-able extras of `skilltransfer.agent.common.agent_state`."""
+        return agent_state(self.modules(), self.optimizers(), self.generator, self.updates)
 
     def load_state(
         self,
@@ -300,25 +283,24 @@ class SQLAgent:
         extra: dict | None = None,
         parts: tuple[str, ...] = ("q", "q_target", "sampler", "q_optim", "sampler_optim"),
     ) -> None:
-        """Load the named parts of a `state()`; missing or mis-shaped tensors raise KeyError or
-        RuntimeError (callers check specs first, so this signals a corrupt checkpoint)."""
-        for name, module in self.modules().items():
-            if name in parts:
-                prefix = f"{name}/"
-                own = {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
-                module.load_state_dict(own)  # copies in place: NumPy views stay valid
-        for name, optim in self.optimizers().items():
-            if name not in parts:
-                continue
-            slots: dict[int, dict] = {}
-            for key, value in tensors.items():
-                head, _, rest = key.partition("/")
-                if head == name:
-                    index, _, slot = rest.partition("/")
-                    slots.setdefault(int(index), {})[slot] = value.to(self.device)
-            optim.load_state_dict(
-                {"state": slots, "param_groups": (extra or {})["param_groups"][name]}
-            )
-        if {"q_optim", "sampler_optim"} <= set(parts) and extra is not None:
-            self.updates = int(extra["updates"])
+        """Load the named parts of a `state()` (q2's parts follow q's with double Q)."""
+        if self.config.double_q:
+            twins = {"q": "q2", "q_target": "q2_target", "q_optim": "q2_optim"}
+            parts = (*parts, *(twins[p] for p in parts if p in twins))
+            for base, twin in twins.items():  # from a single-Q checkpoint: both Qs start alike
+                if not any(k.startswith(twin + "/") for k in tensors):
+                    tensors = {**tensors, **_renamed(tensors, base, twin)}
+                    if extra is not None and base in extra.get("param_groups", {}):
+                        groups = {**extra["param_groups"], twin: extra["param_groups"][base]}
+                        extra = {**extra, "param_groups": groups}
+        updates = load_agent_state(
+            self.modules(), self.optimizers(), tensors, extra, parts, self.device
+        )
+        if updates is not None:
+            self.updates = updates
             self.generator.set_state(tensors["generator"])
+
+
+def _renamed(tensors: dict[str, torch.Tensor], old: str, new: str) -> dict[str, torch.Tensor]:
+    """The tensors under `old/`, keyed under `new/`."""
+    return {new + k[len(old) :]: v for k, v in tensors.items() if k.startswith(old + "/")}

@@ -13,7 +13,7 @@ from collections import Counter
 import numpy as np
 from omegaconf import OmegaConf
 
-from skilltransfer.agent.sql import SQLAgent, SQLConfig
+from skilltransfer.agent import make_agent
 from skilltransfer.config import load_config, save_config
 from skilltransfer.envs import ObservationFlattener, make_env
 from skilltransfer.episodes import run_episode
@@ -21,7 +21,13 @@ from skilltransfer.errors import UserError
 from skilltransfer.provenance import provenance
 from skilltransfer.registry import Registry
 from skilltransfer.rollouts import RolloutLogger
-from skilltransfer.workflows.train import check_compatible, setup_torch, spec_metadata, split_from
+from skilltransfer.workflows.train import (
+    agent_config,
+    check_compatible,
+    setup_torch,
+    spec_metadata,
+    split_from,
+)
 
 
 def main(argv: list[str]) -> int:
@@ -34,9 +40,9 @@ def main(argv: list[str]) -> int:
     env = make_env(cfg.task, seed=cfg.seed)
     flatten = ObservationFlattener(env.observation_spec())
     check_compatible(checkpoint, spec_metadata(env, flatten), cfg.task)
-    agent_cfg = SQLConfig.from_dict(checkpoint.metadata["config"]["agent"])
+    agent_cfg = agent_config(checkpoint.metadata["config"]["agent"], f"{checkpoint.ref}'s config")
     act_dim = int(np.prod(env.action_spec().shape))
-    agent = SQLAgent(flatten.dim, act_dim, agent_cfg, seed=cfg.seed, device=device)
+    agent = make_agent(flatten.dim, act_dim, agent_cfg, seed=cfg.seed, device=device)
     agent.load_state(tensors, parts=("q", "q_target", "sampler"))
     save_config(cfg, run_dir)
 

@@ -19,7 +19,8 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from skilltransfer.agent.sql import SQLAgent, SQLConfig
+from skilltransfer.agent import SQLConfig, make_agent, resolve_impl
+from skilltransfer.agent.fast.allocator import keep_freed_memory
 from skilltransfer.diagnostics import evaluation_diagnostics
 from skilltransfer.envs import ObservationFlattener, make_env, task_info
 from skilltransfer.episodes import run_episode
@@ -83,6 +84,7 @@ def setup_torch(cfg: DictConfig, jobs: int = 1) -> torch.device:
     """Threads for the cores this process may use, and the device (`auto` picks CUDA)."""
     threads = int(cfg.get("threads", 0)) or default_threads(jobs)
     torch.set_num_threads(threads)
+    keep_freed_memory()  # process-wide: no page faults on the updates' activations
     device = str(cfg.get("device", "cpu"))
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
@@ -162,8 +164,12 @@ class Trainer:
         self.eval_env = make_env(cfg.task, seed=cfg.seed + EVAL_SEED_OFFSET)
         self.flatten = ObservationFlattener(self.env.observation_spec())
         act_dim = int(np.prod(self.env.action_spec().shape))
-        self.agent_cfg = SQLConfig.from_dict(OmegaConf.to_container(cfg.agent, resolve=True))
-        self.agent = SQLAgent(self.flatten.dim, act_dim, self.agent_cfg, cfg.seed, device)
+        self.agent_cfg = agent_config(OmegaConf.to_container(cfg.agent, resolve=True), "agent")
+        try:
+            self.impl, impl_reason = resolve_impl(self.agent_cfg, device)
+        except ValueError as error:
+            raise UserError(str(error)) from None
+        self.agent = make_agent(self.flatten.dim, act_dim, self.agent_cfg, cfg.seed, device)
         capacity = min(cfg.train.replay_size, max(cfg.steps, 1))
         self.buffer = ReplayBuffer(capacity, self.flatten.dim, act_dim, cfg.seed, device)
         self.registry = Registry(cfg.get("registry"))
@@ -198,6 +204,7 @@ class Trainer:
             "source": parent if arm != "scratch" else None,
             "config": self.config_dict,
             "torch_threads": torch.get_num_threads(),
+            "agent_impl": {"impl": self.impl, "why": impl_reason},
             "provenance": provenance(),
         }
         _write_json(run_dir / "run.json", self.run_info)
@@ -222,6 +229,7 @@ class Trainer:
         self.log = RunLog(
             run_dir, cfg.steps, TRAIN_FIELDS, bool(cfg.tensorboard), cfg.task, self.env_steps
         )
+        self.log.write(f"agent: {self.impl} implementation ({impl_reason})")
         for row in self.eval_history:  # a resumed run's eval.csv holds the whole curve
             self.log.evals.write(row)
         # the current log window: losses stay on the device until the window closes
@@ -391,6 +399,14 @@ def _write_json(path: Path, data: dict) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(json.dumps(data, indent=2, default=str))
     os.replace(tmp, path)
+
+
+def agent_config(values: dict, source: str) -> SQLConfig:
+    """`SQLConfig` from a composed or saved config; bad keys name `source` in one line."""
+    try:
+        return SQLConfig.from_dict(values)
+    except (TypeError, ValueError) as error:
+        raise UserError(f"{source}: {error}") from None
 
 
 def check_compatible(checkpoint: Checkpoint, specs: dict, task: str) -> None:

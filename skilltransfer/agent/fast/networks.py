@@ -35,18 +35,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from skilltransfer.agent.linear import linear, weight_gradient
-
-
-def mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
-    """Fully connected ReLU network; the last layer is linear. (The layout of the parameters;
-    `_PairMLP` runs it.)"""
-    layers: list[nn.Module] = []
-    for width in hidden:
-        layers += [nn.Linear(in_dim, width), nn.ReLU()]
-        in_dim = width
-    layers.append(nn.Linear(in_dim, out_dim))
-    return nn.Sequential(*layers)
+from skilltransfer.agent.common import mlp
+from skilltransfer.agent.fast.linear import linear, weight_gradient
 
 
 @dataclass
@@ -124,8 +114,6 @@ class _PairMLP(nn.Module):
 
     def __init__(self, obs_dim: int, other_dim: int, hidden: Sequence[int], out_dim: int) -> None:
         super().__init__()
-        if not hidden:
-            raise ValueError("the networks need at least one hidden layer")
         self.obs_dim = obs_dim
         self.net = mlp(obs_dim + other_dim, hidden, out_dim).requires_grad_(False)
         self.linears: list[nn.Linear] = [m for m in self.net if isinstance(m, nn.Linear)]

@@ -1,0 +1,140 @@
+"""What both SQL implementations share: the network layout and its initialisation, the soft
+value, the fine-tuning schedule and the checkpoint format.
+
+Sharing these is what makes the two implementations interchangeable: the same seed gives the
+same initial weights, the same schedule gives the same alpha at every update, and a checkpoint
+written by one loads into the other (`tests/test_agent_equivalence.py`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+from skilltransfer.agent.config import SQLConfig
+
+# The init stream is derived from the seed but differs from the agent's noise stream.
+INIT_SEED_OFFSET = 2**31
+
+
+def mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
+    """Fully connected ReLU network; the last layer is linear."""
+    if not hidden:
+        raise ValueError("the networks need at least one hidden layer")
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers += [nn.Linear(in_dim, width), nn.ReLU()]
+        in_dim = width
+    layers.append(nn.Linear(in_dim, out_dim))
+    return nn.Sequential(*layers)
+
+
+@torch.no_grad()
+def init_mlp_(net: nn.Sequential, generator: torch.Generator) -> None:
+    """nn.Linear's default initialisation, U(-1/sqrt(fan_in), 1/sqrt(fan_in)) for weights and
+    biases, drawn from `generator` instead of the process-wide RNG."""
+    for layer in net:
+        if isinstance(layer, nn.Linear):
+            bound = 1.0 / math.sqrt(layer.in_features)
+            layer.weight.uniform_(-bound, bound, generator=generator)
+            layer.bias.uniform_(-bound, bound, generator=generator)
+
+
+def init_generator(seed: int) -> torch.Generator:
+    """The CPU generator that initialises an agent's networks (q, then sampler, then q2)."""
+    return torch.Generator().manual_seed(seed + INIT_SEED_OFFSET)
+
+
+def soft_value(q_values: torch.Tensor, alpha: float, act_dim: int) -> torch.Tensor:
+    """Importance-sampled soft value with the uniform proposal 2^-d on the box, over dim -1:
+
+    V = alpha * (logsumexp_k(Q(s, a_k) / alpha) - log K + d log 2),  a_k ~ U(-1, 1)^d.
+    """
+    num = q_values.shape[-1]
+    return alpha * (
+        torch.logsumexp(q_values / alpha, dim=-1) - math.log(num) + act_dim * math.log(2.0)
+    )
+
+
+def schedule(config: SQLConfig, updates: int) -> tuple[float, int]:
+    """(alpha, fixed SVGD particles) for the update after `updates` updates.
+
+    Without a schedule: the configured alpha and `config.num_fixed`. With `anneal_updates`
+    = N: alpha_t = alpha * (alpha_final / alpha)^(t / N) (log-linear), fixed particles
+    F_t = round(F + (1 - F) t / N), both held at their final values after N updates.
+    """
+    if config.anneal_updates <= 0:
+        return config.alpha, config.num_fixed
+    frac = min(1.0, updates / config.anneal_updates)
+    alpha = config.alpha * (config.alpha_final / config.alpha) ** frac
+    fixed = int(round(config.num_fixed + (1 - config.num_fixed) * frac))
+    return alpha, max(1, fixed)
+
+
+def check_config(config: SQLConfig) -> None:
+    """Values no update could run with, as ValueError (the config schema checks ranges first)."""
+    if config.num_fixed >= config.svgd_particles:
+        raise ValueError("kernel_update_ratio leaves no updated particles")
+
+
+def agent_state(
+    modules: dict[str, nn.Module],
+    optimizers: dict,
+    generator: torch.Generator,
+    updates: int,
+) -> tuple[dict[str, torch.Tensor], dict]:
+    """Everything needed to resume: flat tensors (networks, optimiser moments, RNG) plus
+    JSON-able extras (optimiser hyperparameters, update count).
+
+    Keys: `<module>/<state_dict key>`, `<optimiser>/<param index>/<slot>`, `generator`; the
+    optimisers' states have torch.optim.Adam's format.
+    """
+    tensors: dict[str, torch.Tensor] = {}
+    for name, module in modules.items():
+        for key, value in module.state_dict().items():
+            # clone: a snapshot must not alias live tensors that later updates change
+            tensors[f"{name}/{key}"] = value.detach().cpu().clone()
+    extra: dict = {"updates": updates, "param_groups": {}}
+    for name, optim in optimizers.items():
+        state = optim.state_dict()
+        for index, slots in state["state"].items():
+            for key, value in slots.items():
+                tensors[f"{name}/{index}/{key}"] = torch.as_tensor(value).detach().cpu().clone()
+        extra["param_groups"][name] = state["param_groups"]
+    tensors["generator"] = generator.get_state()
+    return tensors, extra
+
+
+def load_agent_state(
+    modules: dict[str, nn.Module],
+    optimizers: dict,
+    tensors: dict[str, torch.Tensor],
+    extra: dict | None,
+    parts: tuple[str, ...],
+    device: torch.device,
+) -> int | None:
+    """Load the named parts of an `agent_state`; returns the saved update count when the
+    optimisers were loaded (a resume), else None. Missing or mis-shaped tensors raise KeyError
+    or RuntimeError (callers check specs first, so this signals a corrupt checkpoint)."""
+    for name, module in modules.items():
+        if name in parts:
+            prefix = f"{name}/"
+            own = {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
+            module.load_state_dict(own)  # copies in place: views of the parameters stay valid
+    for name, optim in optimizers.items():
+        if name not in parts:
+            continue
+        slots: dict[int, dict] = {}
+        for key, value in tensors.items():
+            head, _, rest = key.partition("/")
+            if head == name:
+                index, _, slot = rest.partition("/")
+                value = value.to(device) if slot != "step" else value
+                slots.setdefault(int(index), {})[slot] = value
+        groups = (extra or {})["param_groups"][name]
+        optim.load_state_dict({"state": slots, "param_groups": groups})
+    resumed = {"q_optim", "sampler_optim"} <= set(parts) and extra is not None
+    return int(extra["updates"]) if resumed else None

@@ -1,0 +1,271 @@
+"""The fast path: the reference SQL update (`skilltransfer.agent.sql`, the spec) with
+hand-written backward passes, for the CPU.
+
+Gradients are written by hand (`networks`: three backward passes of known shape, each a few
+products; the losses below name the gradient each one feeds), and each network's parameters
+live in one flat vector that a single Adam step updates (`optim`). Acting on the CPU runs the
+sampler's one-row forward pass in NumPy. Same initial weights, random stream, checkpoint format
+and update as the reference (`tests/test_agent_equivalence.py`); `supports` names what it
+lacks (double Q, the fine-tuning schedule, devices other than the CPU), for which
+`agent.impl=auto` picks the reference. Why and how fast: docs/performance.md.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import torch
+
+from skilltransfer.agent.common import (
+    agent_state,
+    check_config,
+    init_generator,
+    init_mlp_,
+    load_agent_state,
+    soft_value,
+)
+from skilltransfer.agent.config import SQLConfig
+from skilltransfer.agent.fast.networks import QNetwork, Sampler
+from skilltransfer.agent.fast.optim import Adam, FlatParameters
+from skilltransfer.agent.kernel import svgd_direction
+
+
+def supports(config: SQLConfig, device: torch.device) -> str | None:
+    """None if the fast path runs `config` on `device`, else what it lacks (one phrase)."""
+    if device.type != "cpu":
+        return f"device {device.type} (the fast path is CPU-only)"
+    if config.double_q:
+        return "agent.double_q"
+    if config.anneal_updates > 0:
+        return "agent.anneal_updates (the fine-tuning schedule)"
+    return None
+
+
+class FastSQLAgent:
+    """The reference `SQLAgent`'s update with hand-written gradients and flat Adam."""
+
+    impl = "fast"
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        config: SQLConfig,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        check_config(config)
+        self.obs_dim, self.act_dim, self.config = obs_dim, act_dim, config
+        self.device = torch.device(device)
+        missing = supports(config, self.device)
+        if missing:
+            raise ValueError(f"the fast path does not support {missing}; use agent.impl=reference")
+        init = init_generator(seed)
+        self.q = QNetwork(obs_dim, act_dim, config.hidden)
+        self.sampler = Sampler(obs_dim, act_dim, config.hidden)
+        for net in (self.q, self.sampler):  # the reference agent's order and draws
+            init_mlp_(net.net, init)
+            net.to(self.device)
+        self.q_target = copy.deepcopy(self.q)
+        self.q_flat, self.q_target_flat, self.sampler_flat = (
+            FlatParameters(net) for net in (self.q, self.q_target, self.sampler)
+        )
+        self.q_optim = Adam(self.q_flat, config.q_lr)
+        self.sampler_optim = Adam(self.sampler_flat, config.sampler_lr)
+        # One generator for all of the agent's noise, so a seed fixes every loss.
+        self.generator = torch.Generator(self.device).manual_seed(seed)
+        self.updates = 0
+        self.num_fixed = config.num_fixed
+        # Noise buffers, refilled in place by every update (the same draws as torch.rand /
+        # torch.randn of these shapes, so preallocating leaves the random stream unchanged).
+        # The SVGD noise is particle-major, (M, B, d): each particle's rows are contiguous.
+        self._uniform_buf = torch.empty(config.value_particles, act_dim, device=self.device)
+        self._noise_buf = torch.empty(
+            config.svgd_particles, config.batch_size, act_dim, device=self.device
+        )
+        # Acting input [obs, xi], preallocated. On the CPU the sampler's forward pass for one
+        # state runs in NumPy on views of its parameters: a 1-row MLP is ~10 small calls, and
+        # NumPy's per-call cost is a fraction of torch's (measured 6.6 vs 16 us per action, against
+        # a 23 us cheetah step; docs/performance.md). The noise still comes from the agent's
+        # generator, so actions match the torch path draw for draw.
+        self._act_in = torch.zeros(obs_dim + act_dim, device=self.device)
+        self._act_noise = self._act_in[obs_dim:]
+        self._numpy_act = self.device.type == "cpu"
+        if self._numpy_act:
+            self._act_np = self._act_in.numpy()
+            self._sampler_np: list[tuple[np.ndarray, np.ndarray]] = []
+            self._sampler_ptrs: list[int] = []
+            self._sampler_params = list(self.sampler.parameters())
+
+    # Acting ------------------------------------------------------------------------------
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        """One action for one observation; deterministic freezes the noise xi at zero.
+
+        Returns a new float64 array (callers keep it, e.g. in the replay buffer).
+        """
+        if not self._numpy_act:
+            return self._act_torch(obs, deterministic)
+        if deterministic:
+            self._act_noise.zero_()
+        else:
+            self._act_noise.normal_(generator=self.generator)  # no autograd: a plain buffer
+        x = self._act_np
+        x[: self.obs_dim] = obs
+        *hidden, (weight_out, bias_out) = self._sampler_views()
+        h = x
+        for weight, bias in hidden:
+            h = weight @ h
+            h += bias
+            np.maximum(h, 0.0, out=h)
+        out = weight_out @ h
+        out += bias_out
+        return np.tanh(out, out=out).astype(np.float64)
+
+    @torch.inference_mode()
+    def _act_torch(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
+        """`act` through torch, for devices whose memory NumPy cannot see."""
+        if deterministic:
+            self._act_noise.zero_()
+        else:
+            self._act_noise.normal_(generator=self.generator)
+        self._act_in[: self.obs_dim].copy_(torch.as_tensor(obs, dtype=torch.float32))
+        action = self.sampler(self._act_in[None, : self.obs_dim], self._act_noise[None])
+        return action[0].cpu().numpy().astype(np.float64)
+
+    def _sampler_views(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """NumPy views of the sampler's parameters, rebuilt if any parameter got new storage
+        (e.g. `param.data = ...`; every update here is in place, so normally never)."""
+        pointers = [p.data_ptr() for p in self._sampler_params]
+        if pointers != self._sampler_ptrs:
+            self._sampler_np, self._sampler_ptrs = self.sampler.numpy_views(), pointers
+        return self._sampler_np
+
+    @torch.inference_mode()
+    def sample_actions(
+        self, obs: torch.Tensor, num: int, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
+        """`num` stochastic actions per observation: (B, obs_dim) -> (B, num, act_dim).
+
+        With `generator`, the noise comes from it and the agent's own stream is untouched.
+        """
+        if generator is None:
+            noise = self._noise(num, obs.shape[0])
+        else:
+            shape = (num, obs.shape[0], self.act_dim)
+            noise = torch.randn(shape, generator=generator, device=self.device)
+        return self.sampler(obs, noise).transpose(0, 1)
+
+    @torch.inference_mode()
+    def q_values(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Q(s, a) for matching rows: (B, obs_dim), (B, act_dim) -> (B,)."""
+        return self.q(obs, actions)
+
+    # Learning ----------------------------------------------------------------------------
+    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """One Q step and one SVGD step on a batch (obs, action, reward, next_obs, discount).
+
+        `discount` is 0 at true terminations and 1 otherwise (time-limit ends bootstrap).
+        Returns detached scalar tensors (no host sync here).
+        """
+        cfg = self.config
+        obs, action = batch["obs"], batch["action"]
+
+        # Q: y = reward_scale * r + gamma * discount * V(s'), loss L = 0.5 mean_B (Q(s, a) - y)^2
+        uniform = self._uniform(cfg.value_particles)  # (K, d), shared by the batch
+        q_next = self.q_target(batch["next_obs"].unsqueeze(1), uniform)  # (B, K)
+        v_next = soft_value(q_next, cfg.alpha, self.act_dim)
+        target = cfg.reward_scale * batch["reward"] + cfg.gamma * batch["discount"] * v_next
+        q_pred, trace = self.q.traced(obs, action)  # (B, 1)
+        td_error = q_pred.squeeze(-1) - target
+        q_loss = 0.5 * td_error.square().mean()
+        # dL/dQ = (Q - y) / B, back through Q into its parameters' gradients
+        trace.backward((td_error / obs.shape[0]).unsqueeze(-1), self.q_flat.grads, False)
+        self.q_optim.step()
+
+        phi = self.sampler_step(obs, self.energy_gradient)  # the Q just updated
+
+        self.updates += 1
+        self._update_target()
+        return {
+            "q_loss": q_loss,
+            "q_mean": q_pred.mean(),
+            "v_next": v_next.mean(),
+            "svgd_norm": phi.norm(dim=-1).mean(),
+        }
+
+    def energy_gradient(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """grad_a Q(s, a) at (F, B, d) actions: the SVGD driving term."""
+        return self.q.action_gradient(obs, actions)
+
+    def sampler_step(self, obs: torch.Tensor, energy_gradient) -> torch.Tensor:
+        """One amortised SVGD step of the sampler towards exp(E(s, a) / alpha) on the box.
+
+        `energy_gradient(obs, actions)` is grad_a E(s, a) for obs (B, obs_dim) and actions
+        (F, B, d) (Q's `action_gradient`; any callable, so tests can use a known energy). The
+        updated particles y move along phi(y); the sampler's parameters get the
+        vector-Jacobian product -(d y / d params)^T phi, averaged over states (so Adam ascends).
+        Returns phi, (B, U, d).
+        """
+        cfg = self.config
+        batch = obs.shape[0]
+        noise = self._noise(cfg.svgd_particles, batch)  # (M, B, d)
+        particles, trace = self.sampler.traced(obs, noise)  # all M particles in one pass
+        particles = torch.tanh_(particles)
+        fixed, updated = particles[: self.num_fixed], particles[self.num_fixed :]  # (F|U, B, d)
+        grad_q = energy_gradient(obs, fixed)  # grad_x Q(s, x) at the fixed particles
+        # phi(y) = mean_x [k(x, y) grad_x Q(s, x) + alpha grad_x k(x, y)]   (state-major views)
+        phi = svgd_direction(
+            fixed.transpose(0, 1), grad_q.transpose(0, 1), updated.transpose(0, 1), cfg.alpha
+        )
+        # Loss -mean_B <phi, y> with phi constant: dL/df = -(phi / B) * (1 - tanh(f)^2)
+        grad_pre = phi.transpose(0, 1) * (updated.square().sub_(1.0).div_(batch))
+        # Fixed particles only steer: the backward pass runs through the updated ones alone.
+        trace.particles(self.num_fixed).backward(grad_pre, self.sampler_flat.grads, False)
+        self.sampler_optim.step()
+        return phi
+
+    def _update_target(self) -> None:
+        cfg = self.config
+        if cfg.tau > 0:
+            self.q_target_flat.data.lerp_(self.q_flat.data, cfg.tau)
+        elif self.updates % cfg.target_update_interval == 0:
+            self.q_target_flat.data.copy_(self.q_flat.data)
+
+    def _noise(self, num: int, batch: int) -> torch.Tensor:
+        """xi ~ N(0, I) of shape (num, batch, d), in the preallocated buffer when it fits."""
+        buf = self._noise_buf
+        if buf.shape[0] == num and buf.shape[1] == batch:
+            return buf.normal_(generator=self.generator)
+        return torch.randn(num, batch, self.act_dim, generator=self.generator, device=self.device)
+
+    def _uniform(self, num: int) -> torch.Tensor:
+        """(num, d) uniform on the box [-1, 1]^d."""
+        buf = self._uniform_buf if self._uniform_buf.shape[0] == num else None
+        u = torch.rand(num, self.act_dim, generator=self.generator, device=self.device, out=buf)
+        return u.mul_(2.0).sub_(1.0)
+
+    # State -------------------------------------------------------------------------------
+    def modules(self) -> dict[str, torch.nn.Module]:
+        return {"q": self.q, "q_target": self.q_target, "sampler": self.sampler}
+
+    def optimizers(self) -> dict[str, Adam]:
+        return {"q_optim": self.q_optim, "sampler_optim": self.sampler_optim}
+
+    def state(self) -> tuple[dict[str, torch.Tensor], dict]:
+        """Tensors and JSON-able extras of `skilltransfer.agent.common.agent_state`."""
+        return agent_state(self.modules(), self.optimizers(), self.generator, self.updates)
+
+    def load_state(
+        self,
+        tensors: dict[str, torch.Tensor],
+        extra: dict | None = None,
+        parts: tuple[str, ...] = ("q", "q_target", "sampler", "q_optim", "sampler_optim"),
+    ) -> None:
+        """Load the named parts of a `state()` (either implementation's)."""
+        updates = load_agent_state(
+            self.modules(), self.optimizers(), tensors, extra, parts, self.device
+        )
+        if updates is not None:
+            self.updates = updates
+            self.generator.set_state(tensors["generator"])

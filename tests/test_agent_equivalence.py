@@ -1,0 +1,102 @@
+"""The fast path computes the reference agent's update: same seed and batches, same numbers.
+
+Float tolerance: the fast path adds the first layer's two parts (W_s s + W_x x + b) where the
+reference multiplies the concatenation, and sums the SVGD terms in another order, so values
+agree to float32 rounding, not bit for bit. Over 36 updates (three hard target copies) the
+largest relative parameter difference measured 1.6e-6; the bounds below are 1e-4.
+"""
+
+import numpy as np
+import pytest
+import torch
+
+from skilltransfer.agent import make_agent, resolve_impl
+from skilltransfer.agent.config import SQLConfig
+from skilltransfer.agent.fast.agent import FastSQLAgent
+from skilltransfer.agent.sql import SQLAgent
+
+OBS, ACT = 5, 2
+CONFIG = SQLConfig(batch_size=32, target_update_interval=10, hidden=[64, 64])
+TOL = {"rtol": 1e-4, "atol": 1e-5}
+
+
+def batches(n: int, seed: int = 0) -> list[dict[str, torch.Tensor]]:
+    g = torch.Generator().manual_seed(seed)
+    out = []
+    for _ in range(n):
+        out.append(
+            {
+                "obs": torch.randn(32, OBS, generator=g),
+                "action": torch.rand(32, ACT, generator=g) * 2 - 1,
+                "reward": torch.rand(32, generator=g),
+                "next_obs": torch.randn(32, OBS, generator=g),
+                "discount": (torch.rand(32, generator=g) > 0.1).float(),
+            }
+        )
+    return out
+
+
+def assert_same_state(a, b) -> None:
+    tensors_a, extra_a = a.state()
+    tensors_b, extra_b = b.state()
+    assert tensors_a.keys() == tensors_b.keys()
+    assert extra_a["updates"] == extra_b["updates"]
+    for key in tensors_a:
+        if key == "generator":
+            assert torch.equal(tensors_a[key], tensors_b[key]), "random streams diverged"
+        else:
+            torch.testing.assert_close(tensors_a[key], tensors_b[key], **TOL, msg=key)
+
+
+def test_same_seed_same_initial_weights_and_actions():
+    reference, fast = SQLAgent(OBS, ACT, CONFIG, seed=4), FastSQLAgent(OBS, ACT, CONFIG, seed=4)
+    for key, value in reference.state()[0].items():
+        assert torch.equal(value, fast.state()[0][key]), key
+    obs = np.linspace(-1, 1, OBS)
+    np.testing.assert_allclose(reference.act(obs), fast.act(obs), rtol=1e-5)
+    np.testing.assert_allclose(reference.act(obs, True), fast.act(obs, True), rtol=1e-5)
+
+
+def test_thirty_six_updates_with_target_copies_give_the_same_losses_and_parameters():
+    torch.set_num_threads(1)
+    reference, fast = SQLAgent(OBS, ACT, CONFIG, seed=1), FastSQLAgent(OBS, ACT, CONFIG, seed=1)
+    for batch in batches(36):
+        ours, theirs = reference.update(batch), fast.update(batch)
+        for key in ours:
+            torch.testing.assert_close(ours[key], theirs[key], **TOL, msg=key)
+    assert reference.updates == fast.updates == 36
+    assert_same_state(reference, fast)
+    # the target copies happened (a copy at 30, six updates since): target != online
+    assert not torch.equal(reference.q_target.net[0].weight, reference.q.net[0].weight)
+
+
+@pytest.mark.parametrize("source, dest", [(SQLAgent, FastSQLAgent), (FastSQLAgent, SQLAgent)])
+def test_each_loads_the_others_checkpoint_and_continues_identically(source, dest):
+    torch.set_num_threads(1)
+    first = source(OBS, ACT, CONFIG, seed=2)
+    data = batches(20, seed=3)
+    for batch in data[:12]:
+        first.update(batch)
+    tensors, extra = first.state()
+    second = dest(OBS, ACT, CONFIG, seed=99)
+    second.load_state(tensors, extra)
+    assert_same_state(first, second)
+    for batch in data[12:]:
+        a, b = first.update(batch), second.update(batch)
+        torch.testing.assert_close(a["q_loss"], b["q_loss"], **TOL)
+    assert_same_state(first, second)
+
+
+def test_auto_picks_fast_on_the_cpu_and_reference_for_what_fast_lacks():
+    assert resolve_impl(SQLConfig(), "cpu")[0] == "fast"
+    assert isinstance(make_agent(OBS, ACT, SQLConfig(), device="cpu"), FastSQLAgent)
+    for config in (SQLConfig(double_q=True), SQLConfig(anneal_updates=100)):
+        impl, why = resolve_impl(config, "cpu")
+        assert impl == "reference" and "lacks" in why
+        assert isinstance(make_agent(OBS, ACT, config), SQLAgent)
+    assert resolve_impl(SQLConfig(), "cuda")[0] == "reference"
+    assert resolve_impl(SQLConfig(impl="reference"), "cpu")[0] == "reference"
+    with pytest.raises(ValueError, match="double_q"):
+        resolve_impl(SQLConfig(impl="fast", double_q=True), "cpu")
+    with pytest.raises(ValueError, match="agent.impl"):
+        resolve_impl(SQLConfig(impl="turbo"), "cpu")

@@ -1,0 +1,89 @@
+"""Features of the reference agent beyond the paper's update: clipped double Q and the
+fine-tuning schedule (annealed temperature, fewer fixed SVGD particles)."""
+
+import math
+
+import pytest
+import torch
+
+from skilltransfer.agent.common import schedule
+from skilltransfer.agent.config import SQLConfig
+from skilltransfer.agent.sql import SQLAgent
+
+
+def constant(module: torch.nn.Module, value: float) -> None:
+    with torch.no_grad():
+        module.net[-1].weight.zero_()
+        module.net[-1].bias.fill_(value)
+
+
+def batch(size: int = 8) -> dict[str, torch.Tensor]:
+    return {
+        "obs": torch.zeros(size, 3),
+        "action": torch.zeros(size, 2),
+        "reward": torch.ones(size),
+        "next_obs": torch.ones(size, 3),
+        "discount": torch.ones(size),
+    }
+
+
+def test_double_q_target_takes_the_minimum_of_the_two_targets():
+    agent = SQLAgent(3, 2, SQLConfig(double_q=True, alpha=0.5, reward_scale=1.0), seed=0)
+    constant(agent.q_target, 3.0)
+    constant(agent.q2_target, 1.0)
+    losses = agent.update(batch())
+    assert float(losses["v_next"]) == pytest.approx(1.0 + 0.5 * 2 * math.log(2.0), rel=1e-5)
+
+
+def test_double_q_energy_is_the_minimum_of_the_two_qs():
+    agent = SQLAgent(3, 2, SQLConfig(double_q=True), seed=0)
+    actions = torch.rand(4, 6, 2) * 2 - 1
+    obs = torch.randn(6, 3)
+    grad = agent.energy_gradient(obs, actions)
+    a = actions.clone().requires_grad_(True)
+    q = torch.minimum(agent.q(obs, a), agent.q2(obs, a)).sum()
+    torch.testing.assert_close(grad, torch.autograd.grad(q, a)[0])
+    # ... and differs from either Q's gradient alone where the two disagree
+    a1 = actions.clone().requires_grad_(True)
+    assert not torch.allclose(grad, torch.autograd.grad(agent.q(obs, a1).sum(), a1)[0])
+
+
+def test_single_q_checkpoint_starts_both_qs_of_a_double_q_agent():
+    single = SQLAgent(3, 2, SQLConfig(), seed=0)
+    single.update(batch())
+    tensors, extra = single.state()
+    double = SQLAgent(3, 2, SQLConfig(double_q=True), seed=5)
+    double.load_state(tensors, extra, parts=("q", "q_target", "sampler"))
+    for a, b in zip(double.q.parameters(), double.q2.parameters()):
+        assert torch.equal(a, b)
+    for a, b in zip(single.q.parameters(), double.q.parameters()):
+        assert torch.equal(a, b)
+    # a resumed double-Q agent keeps its own q2
+    double.update(batch())
+    state, extra2 = double.state()
+    again = SQLAgent(3, 2, SQLConfig(double_q=True), seed=9)
+    again.load_state(state, extra2)
+    for a, b in zip(double.q2.parameters(), again.q2.parameters()):
+        assert torch.equal(a, b)
+
+
+def test_schedule_anneals_alpha_log_linearly_and_fixed_particles_to_one():
+    config = SQLConfig(alpha=1.0, alpha_final=1e-2, anneal_updates=100, svgd_particles=16)
+    assert schedule(config, 0) == (1.0, 8)
+    alpha_mid, fixed_mid = schedule(config, 50)
+    assert alpha_mid == pytest.approx(0.1)  # halfway in log space
+    assert fixed_mid == round(8 - 7 * 0.5)
+    assert schedule(config, 100) == (pytest.approx(1e-2), 1)
+    assert schedule(config, 10_000) == (pytest.approx(1e-2), 1)
+    assert schedule(SQLConfig(alpha=0.3), 10_000) == (0.3, 8)  # no schedule: constants
+
+
+def test_updates_run_through_the_whole_schedule_with_finite_losses():
+    config = SQLConfig(anneal_updates=6, batch_size=8, svgd_particles=8)
+    agent = SQLAgent(3, 2, config, seed=0)
+    g = torch.Generator().manual_seed(0)
+    for _ in range(10):  # past the end: one fixed particle, alpha_final
+        b = batch()
+        b["obs"] = torch.randn(8, 3, generator=g)
+        losses = agent.update(b)
+        assert all(torch.isfinite(v) for v in losses.values())
