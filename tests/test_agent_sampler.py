@@ -40,9 +40,13 @@ def exact_bin_probabilities(edges: np.ndarray, alpha: float) -> np.ndarray:
     return p / p.sum()
 
 
-def train_sampler(agent_class, alpha: float, seed: int, steps: int = 2000) -> np.ndarray:
+def train_sampler(
+    agent_class, alpha: float, seed: int, steps: int = 2000, space: str = "action"
+) -> np.ndarray:
     torch.set_num_threads(1)
-    config = SQLConfig(hidden=[64, 64], sampler_lr=3e-3, alpha=alpha, svgd_particles=32)
+    config = SQLConfig(
+        hidden=[64, 64], sampler_lr=3e-3, alpha=alpha, svgd_particles=32, svgd_space=space
+    )
     agent = agent_class(obs_dim=1, act_dim=1, config=config, seed=seed)
     obs = torch.zeros(64, 1)
     for _ in range(steps):
@@ -53,7 +57,18 @@ def train_sampler(agent_class, alpha: float, seed: int, steps: int = 2000) -> np
 @pytest.mark.parametrize("seed", [0, 2])
 def test_sampler_matches_bimodal_density_on_the_box(agent_class, seed):
     # Q = alpha * E, so the target exp(Q / alpha) is the same mixture at any alpha.
-    samples = train_sampler(agent_class, alpha=1.0, seed=seed)
+    assert_matches_bimodal(train_sampler(agent_class, alpha=1.0, seed=seed))
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_pretanh_svgd_matches_the_same_density(seed):
+    """SVGD in the pre-tanh space (Jacobian in log p, kernel on u) targets the same law of a."""
+    from skilltransfer.agent.sql import SQLAgent
+
+    assert_matches_bimodal(train_sampler(SQLAgent, alpha=1.0, seed=seed, space="pretanh"))
+
+
+def assert_matches_bimodal(samples: np.ndarray) -> None:
     edges = np.linspace(-1, 1, 41)
     empirical = np.histogram(samples, edges)[0] / len(samples)
     tv = 0.5 * np.abs(empirical - exact_bin_probabilities(edges, 1.0)).sum()

@@ -14,6 +14,7 @@ kernel_update_ratio: 0.5
 target_update_interval: 1000   # hard copy every N updates ...
 tau: 0.0                # ... unless tau > 0: Polyak averaging every update
 impl: auto              # reference (autograd, the spec) | fast (hand-written, CPU) | auto
+svgd_space: action      # action: SVGD on the box | pretanh: in the pre-tanh space (Jacobian)
 double_q: false         # clipped double Q: min of two Q networks in target and SVGD energy
 anneal_updates: 0       # fine-tuning schedule: alpha -> alpha_final over N updates; 0 = off
 alpha_final: 1.0e-3

@@ -17,8 +17,10 @@ __all__ = ["SQLConfig", "make_agent", "resolve_impl"]
 
 def resolve_impl(config: SQLConfig, device: str | torch.device = "cpu") -> tuple[str, str]:
     """(implementation, why) for `config` on `device`; ValueError for impossible asks."""
+    from skilltransfer.agent.common import check_config
     from skilltransfer.agent.fast.agent import supports
 
+    check_config(config)
     if config.impl not in IMPLS:
         raise ValueError(f"agent.impl={config.impl}: valid are {', '.join(IMPLS)}")
     missing = supports(config, torch.device(device))

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from skilltransfer.agent.config import SQLConfig
+from skilltransfer.agent.config import SVGD_SPACES, SQLConfig
 
 # The init stream is derived from the seed but differs from the agent's noise stream.
 INIT_SEED_OFFSET = 2**31
@@ -78,6 +78,8 @@ def check_config(config: SQLConfig) -> None:
     """Values no update could run with, as ValueError (the config schema checks ranges first)."""
     if config.num_fixed >= config.svgd_particles:
         raise ValueError("kernel_update_ratio leaves no updated particles")
+    if config.svgd_space not in SVGD_SPACES:
+        raise ValueError(f"svgd_space={config.svgd_space}: valid are {', '.join(SVGD_SPACES)}")
 
 
 def agent_state(

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 
 IMPLS = ("auto", "reference", "fast")
+SVGD_SPACES = ("action", "pretanh")
 
 
 @dataclass
@@ -29,6 +30,7 @@ class SQLConfig:
     kernel_update_ratio: float = 0.5  # fraction of the M particles that are "fixed"
     target_update_interval: int = 1000  # hard copy every N updates (used when tau == 0)
     tau: float = 0.0  # Polyak rate per update; > 0 replaces the hard copy
+    svgd_space: str = "action"  # action: SVGD on the box | pretanh: on u, a = tanh(u)
     double_q: bool = False  # clipped double Q: min of two Q networks in the target and SVGD
     # Fine-tuning schedule (Haarnoja et al. 2017, 5.3): over the first `anneal_updates`
     # updates alpha goes log-linearly to `alpha_final` and the fixed SVGD particles linearly

@@ -17,9 +17,15 @@ is defined on the box A itself, p(a | s) proportional to exp(Q(s, a) / alpha) fo
 * the sampler a = tanh(f(s, xi)) is just a parameterisation that keeps particles in A; its
   parameters receive the SVGD direction by the chain rule (a vector-Jacobian product).
 
-No density of the pre-tanh variable is ever used, so the log(1 - a^2) Jacobian term that the
-reference codes add to log p has no place here. `tests/test_agent_sampler.py` proves the
+No density of the pre-tanh variable is used there, so the log(1 - a^2) Jacobian term that the
+reference codes add to log p has no place. `tests/test_agent_sampler.py` proves the
 formulation: the sampler trained on a fixed bimodal energy matches exp(E / alpha) on A.
+
+The other consistent choice, `svgd_space: pretanh`: SVGD on u = f(s, xi) with the target's
+density in u, which carries the Jacobian, log p(u) = Q(s, tanh u) / alpha + sum log(1 - a^2),
+and the kernel on u. The distribution of a = tanh(u) is the same exp(Q / alpha) on A (and the
+soft value is unchanged), but the Jacobian's -2a pulls particles back from the faces of the box,
+where a tanh saturates and its gradient vanishes.
 
 Options beyond the paper: clipped double Q (`double_q`, softlearning's SQL: the minimum of two
 Q networks in the target and in the SVGD energy), Polyak targets (`tau`), and the paper's
@@ -182,7 +188,8 @@ class SQLAgent:
         alpha: float | None = None,
         num_fixed: int | None = None,
     ) -> torch.Tensor:
-        """One amortised SVGD step of the sampler towards exp(E(s, a) / alpha) on the box.
+        """One amortised SVGD step of the sampler towards exp(E(s, a) / alpha) on the box,
+        in the box's coordinates or (`svgd_space: pretanh`) in the pre-tanh ones.
 
         `energy_gradient(obs, actions)` is grad_a E(s, a) for obs (B, obs_dim) and actions
         (F, B, d) (Q's here; any callable, so tests can use a known energy). Returns phi,
@@ -192,17 +199,28 @@ class SQLAgent:
         if alpha is None or num_fixed is None:
             alpha, num_fixed = schedule(cfg, self.updates)
         noise = self._noise(cfg.svgd_particles, obs.shape[0])  # (M, B, d)
-        particles = torch.tanh(self.sampler(obs, noise))  # a = tanh(f(s, xi)): (M, B, d)
+        pre = self.sampler(obs, noise)  # u = f(s, xi); the action is a = tanh(u): (M, B, d)
+        actions = torch.tanh(pre)
         # Fixed particles x only steer (no gradient); the updated ones y are moved.
+        grad_q = energy_gradient(obs, actions[:num_fixed].detach())  # grad_a Q at fixed x
+        if cfg.svgd_space == "action":
+            # SVGD on the box: particles are actions, score = grad_a Q / alpha.
+            particles, score_alpha = actions, grad_q
+        else:
+            # SVGD in the pre-tanh space: the same target, seen through u -> tanh(u), has
+            # log p(u) = Q(s, tanh u) / alpha + sum log(1 - tanh(u)^2), so
+            #   alpha grad_u log p(u) = (1 - a^2) grad_a Q - 2 alpha a,
+            # whose last term keeps particles off the box's faces, where tanh's gradient dies.
+            a_fixed = actions[:num_fixed].detach()
+            particles, score_alpha = pre, (1 - a_fixed.square()) * grad_q - 2 * alpha * a_fixed
         fixed, updated = particles[:num_fixed].detach(), particles[num_fixed:]
-        grad_q = energy_gradient(obs, fixed)  # grad_x Q(s, x) at the fixed particles
 
         # SVGD direction (eq. 13), per state, with the RBF kernel k of `rbf_kernel`:
-        #   phi(y) = mean_x [ k(x, y) grad_x Q(s, x) + alpha grad_x k(x, y) ]
+        #   phi(y) = mean_x [ k(x, y) alpha grad_x log p(x) + alpha grad_x k(x, y) ]
         x, y = fixed.transpose(0, 1), updated.detach().transpose(0, 1)  # (B, F|U, d)
         kernel, grad_kernel, _ = rbf_kernel(x, y)  # (B, F, U), (B, F, U, d)
         phi = (
-            kernel.unsqueeze(-1) * grad_q.transpose(0, 1).unsqueeze(2) + alpha * grad_kernel
+            kernel.unsqueeze(-1) * score_alpha.transpose(0, 1).unsqueeze(2) + alpha * grad_kernel
         ).mean(dim=1)  # (B, U, d)
 
         # Amortised SVGD (eq. 14): move the sampler's output along phi, i.e. ascend

@@ -37,6 +37,8 @@ def supports(config: SQLConfig, device: torch.device) -> str | None:
         return f"device {device.type} (the fast path is CPU-only)"
     if config.double_q:
         return "agent.double_q"
+    if config.svgd_space != "action":
+        return f"agent.svgd_space={config.svgd_space}"
     if config.anneal_updates > 0:
         return "agent.anneal_updates (the fine-tuning schedule)"
     return None
