@@ -2,7 +2,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow demo lint format bench clean
+.PHONY: install test test-slow demo lint typecheck check format bench results-learning clean
 
 install: $(STAMP)
 
@@ -35,6 +35,12 @@ lint: install
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 
+typecheck: install
+	$(VENV)/bin/mypy
+
+# what CI runs: lint, the type check, then the tests
+check: lint typecheck test
+
 format: install
 	$(VENV)/bin/ruff format .
 	$(VENV)/bin/ruff check --fix .
@@ -42,6 +48,11 @@ format: install
 bench: install
 	$(PY) -m pip install -q -c constraints.txt -e '.[dev,bench]'
 	$(PY) benchmarks/run.py $(BENCH_ARGS)
+
+# SQL from scratch beside the SAC anchors (hours on 2 cores; see benchmarks/learning.py for
+# --seeds/--steps/--tasks and extra overrides). Writes docs/results/learning/.
+results-learning: install
+	$(PY) benchmarks/learning.py $(LEARNING_ARGS)
 
 clean:
 	rm -rf $(VENV) runs outputs

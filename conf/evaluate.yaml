@@ -1,13 +1,8 @@
-task: multigoal
-seed: 0
-episodes: 10
-deterministic: false    # stochastic by default: shows every mode the policy learned
-registry: null
-device: cpu
-threads: 0
-rollouts:
-  render: false
-figure: true            # multigoal only: trajectories over the cost contours
+# skilltransfer evaluate --from REF: keys, defaults and ranges live in skilltransfer/schema.py
+# (`skilltransfer evaluate --help` lists them).
+defaults:
+  - evaluate_schema
+  - _self_
 
 hydra:
   run:

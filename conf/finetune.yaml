@@ -1,12 +1,8 @@
+# skilltransfer finetune --from REF: keys, defaults and ranges live in skilltransfer/schema.py
+# (`skilltransfer finetune --help` lists them).
 defaults:
-  - train_common
-  - agent: sql
+  - finetune_schema
   - _self_
-
-task: ???                # the target task (required)
-name: null               # checkpoint name for the result; defaults to the task name
-transfer: all            # what is copied from --from: all (Q, target Q, sampler) | sampler | q
-prefill_episodes: 0      # episodes of the pretrained policy collected before the first update
 
 hydra:
   run:

@@ -1,11 +1,8 @@
+# skilltransfer pretrain: keys, defaults and ranges live in skilltransfer/schema.py
+# (`skilltransfer pretrain --help` lists them); task defaults come from conf/task_defaults/.
 defaults:
-  - train_common
-  - agent: sql
+  - pretrain_schema
   - _self_
-
-task: multigoal
-name: null              # checkpoint name; defaults to the task name
-resume: null            # checkpoint reference to continue from (same config)
 
 hydra:
   run:

@@ -34,6 +34,28 @@ def usage() -> str:
     return "\n".join(lines)
 
 
+TRAINING = ("pretrain", "finetune", "evaluate", "compare-transfer")
+
+
+def command_help(command: str) -> str:
+    """A training command's usage (its module docstring's first line) and every key."""
+    from skilltransfer.options import help_lines
+    from skilltransfer.schema import SCHEMAS
+
+    module = importlib.import_module(COMMANDS[command][0])
+    usage_line = (module.__doc__ or "").strip().splitlines()[0].strip("`. ")
+    lines = [
+        f"usage: {usage_line}",
+        "",
+        COMMANDS[command][1] + ". Settings are key=value (Hydra overrides); the task's family",
+        "defaults in conf/task_defaults/ apply under them. hydra.run.dir=DIR picks the run folder.",
+    ]
+    if command == "compare-transfer":
+        lines.append("--runs DIR [DIR ...] rebuilds a report from finished runs (no training).")
+    lines += ["", "keys (default, description [valid range]):", *help_lines(SCHEMAS[command])]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] in ("-h", "--help", "help"):
@@ -45,6 +67,9 @@ def main(argv: list[str] | None = None) -> int:
             from skilltransfer.errors import suggest
 
             raise suggest(command, COMMANDS, "command")
+        if command in TRAINING and any(a in ("-h", "--help") for a in rest):
+            print(command_help(command))
+            return 0
         module = importlib.import_module(COMMANDS[command][0])
         return int(module.main(rest) or 0)
     except UserError as error:

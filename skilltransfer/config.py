@@ -1,15 +1,19 @@
 """Hydra composition for the training commands, with user errors reported in one line.
 
-Each command is a Hydra app: `conf/<app>.yaml` plus `key=value` overrides. The task's own
+Each command is a Hydra app: its schema (`skilltransfer.schema`, the one source of keys,
+defaults and ranges) via `conf/<app>.yaml`, plus `key=value` overrides. The task's own
 defaults (`conf/task_defaults/<task or family>.yaml`) are layered under the overrides, so
-`agent.alpha=...` on the command line always wins. `hydra.run.dir=...` chooses the run folder;
-the resolved config is saved there as `config.yaml`.
+`agent.alpha=...` on the command line always wins. Unknown keys, wrong types and values out
+of range are refused here, in one line, before any work. `hydra.run.dir=...` chooses the run
+folder; the resolved config is saved there as `config.yaml`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 from pathlib import Path
+from typing import Any
 
 from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
@@ -19,8 +23,11 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 import conf as _conf_package
 from skilltransfer.envs import task_info
 from skilltransfer.errors import UserError
+from skilltransfer.options import check_ranges
+from skilltransfer.schema import SCHEMAS, TrainCommon, register
 
 CONF_DIR = Path(_conf_package.__file__).parent
+register()
 
 
 def _flat_keys(cfg: DictConfig, prefix: str = "") -> dict[str, object]:
@@ -52,14 +59,17 @@ def _check_overrides(app: str, overrides: list[str], base: DictConfig) -> None:
     except Exception as error:
         raise UserError(f"bad override: {str(error).strip().splitlines()[0]}") from None
     known = _flat_keys(base)
-    groups = {"agent"}  # config groups; their options are files, not values
     for override in parsed:
         key = override.key_or_group
-        if key.startswith(("hydra.", "hydra/")) or key in groups or override.is_add():
+        if key.startswith(("hydra.", "hydra/")) or override.is_add():
             continue
         if key not in known:
             close = difflib.get_close_matches(key, known, n=3, cutoff=0.6)
-            hint = f"did you mean {', '.join(close)}?" if close else "see conf/ for the keys"
+            hint = (
+                f"did you mean {', '.join(close)}?"
+                if close
+                else f"`skilltransfer {app} --help` lists the keys"
+            )
             raise UserError(f"unknown config key '{key}' for {app}; {hint}")
         if override.is_delete():
             continue
@@ -106,14 +116,59 @@ def load_config(app: str, overrides: list[str]) -> tuple[DictConfig, Path]:
     cfg = _compose(app, overrides)
     if OmegaConf.is_missing(cfg, "task"):
         raise UserError(f"{app} needs task=TASK (see `skilltransfer tasks`)")
-    defaults = task_defaults_overrides(cfg.task)
+    # training settings per family; evaluate has none of those keys
+    defaults = task_defaults_overrides(cfg.task) if issubclass(SCHEMAS[app], TrainCommon) else []
     if defaults:
         cfg = _compose(app, [*defaults, *overrides])
     run_dir = Path(cfg.hydra.run.dir)
     with open_dict(cfg):
         del cfg["hydra"]
     OmegaConf.resolve(cfg)
+    to_typed(cfg, SCHEMAS[app])  # every range, before any work
     return cfg, run_dir
+
+
+def to_typed(cfg: Any, schema: type | None = None) -> Any:
+    """The config as its schema's dataclass, every value range-checked (UserError if not).
+
+    `cfg` may be a composed DictConfig (typed already), a plain dict or DictConfig (a config
+    saved in a checkpoint, merged onto `schema`), or a dataclass instance (returned checked).
+    """
+    if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):
+        typed = cfg
+    else:
+        schema = schema or OmegaConf.get_type(cfg)
+        if schema is None or not dataclasses.is_dataclass(schema):
+            raise TypeError("to_typed needs a schema for an untyped config")
+        try:
+            typed = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), cfg))
+        except Exception as error:  # omegaconf's errors: unknown key, wrong type, missing
+            raise UserError(f"bad config: {_first_line(error)}") from None
+    try:
+        check_ranges(typed)
+    except ValueError as error:
+        raise UserError(str(error)) from None
+    return typed
+
+
+def saved_config(values: dict) -> DictConfig:
+    """A config saved in a checkpoint, on the training schema whose keys it has (pretrain's,
+    finetune's or a compare run's), so it converts with `to_typed`; keys added to the schema
+    since it was saved take their defaults."""
+    keys = set(values)
+    for app in ("pretrain", "finetune", "compare_job"):
+        schema = SCHEMAS[app]
+        if keys <= {f.name for f in dataclasses.fields(schema)}:
+            try:
+                return OmegaConf.merge(OmegaConf.structured(schema), values)
+            except Exception as error:
+                raise UserError(f"the saved config does not load: {_first_line(error)}") from None
+    raise UserError(f"the saved config has keys no command knows: {sorted(keys)}")
+
+
+def _first_line(error: Exception) -> str:
+    text = str(error).strip()
+    return text.splitlines()[0] if text else repr(error)
 
 
 def save_config(cfg: DictConfig, run_dir: Path) -> Path:

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from skilltransfer.envs import (
-    NormalizedActions,
     ObservationFlattener,
     catalog,
     episode_steps,
@@ -88,14 +87,25 @@ def test_unknown_task_suggests_close_names():
 
 
 @pytest.mark.parametrize("name", ["cheetah_run", *CUSTOM_TASKS])
-def test_mujoco_tasks_look_like_control_environments(name):
+def test_mujoco_tasks_step_like_control_environments(name):
+    """Observations match the spec, rewards lie in [0, 1], and the time limit truncates
+    (discount 1, so the agent bootstraps) exactly at `episode_steps`."""
     env = make_env(name, seed=0)
-    assert isinstance(env, NormalizedActions)
-    assert env.physics is env.unwrapped.physics
-    assert env.task is env.unwrapped.task
     spec = env.action_spec()
     assert (spec.minimum == -1.0).all() and (spec.maximum == 1.0).all()
-    assert isinstance(env.reset().observation, dict)
+    timestep = env.reset()
+    for key, obs_spec in env.observation_spec().items():
+        assert np.shape(timestep.observation[key]) == obs_spec.shape, key
+    rng = np.random.default_rng(0)
+    steps = 0
+    while not timestep.last():
+        timestep = env.step(rng.uniform(-1, 1, spec.shape))
+        steps += 1
+        assert 0.0 <= timestep.reward <= 1.0
+    if steps == episode_steps(env):  # no early termination: a truncation
+        assert timestep.discount == 1.0
+    else:
+        assert steps < episode_steps(env) and timestep.discount == 0.0
 
 
 def test_actions_map_from_the_unit_box_to_the_task_bounds():

@@ -101,4 +101,4 @@ def test_finetune_user_errors(pretrained, capsys):
     assert main(["finetune", "--from", "base"]) == 2
     assert "needs task=TASK" in capsys.readouterr().err
     assert main(["finetune", "--from", "base", "task=multigoal", "transfer=most"]) == 2
-    assert "unknown transfer 'most'" in capsys.readouterr().err
+    assert "transfer=most is out of range; valid: one of all, sampler, q" in capsys.readouterr().err

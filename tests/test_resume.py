@@ -41,7 +41,8 @@ def test_killed_pretrain_resumes_step_count_and_optimiser(tmp_path, monkeypatch)
     crashed = registry.resolve("multigoal")
     meta = crashed.metadata
     assert meta["complete"] is False and meta["env_steps"] in (200, 300)
-    assert registry.verify() == [(crashed, [])] or all(not p for _, p in registry.verify())
+    verified = registry.verify()  # the periodic save is whole: every file hashes right
+    assert [(c.ref, problems) for c, problems in verified] == [(crashed.ref, [])]
 
     assert main(["pretrain", "resume=multigoal", "hydra.run.dir=run2"]) == 0
     tensors, done = registry.load("multigoal")

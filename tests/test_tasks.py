@@ -266,13 +266,14 @@ def test_listing_json_has_the_documented_fields(capsys):
     assert tasks_command.main(["--json", "multigoal", "quadruped_goal_umaze", "lqr_lqr_2_1"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert [row["name"] for row in rows] == ["multigoal", "quadruped_goal_umaze", "lqr_lqr_2_1"]
+    description = rows[0].pop("description")
+    assert isinstance(description, str) and "goal" in description.lower()
     assert rows[0] == {
         "name": "multigoal",
         "family": "multigoal",
         "observation_dim": 2,
         "action_dim": 2,
         "episode_steps": 30,
-        "description": rows[0]["description"],
     }
     assert rows[1]["family"] == "quadruped"
     assert (rows[1]["observation_dim"], rows[1]["action_dim"]) == (82, 12)

@@ -7,9 +7,27 @@ import pytest
 from skilltransfer.workflows import train
 
 
-def test_free_cores_is_within_the_usable_cores():
-    usable = len(os.sched_getaffinity(0))
-    assert 0.0 <= train.free_cores(sample_s=0.05) <= usable
+def test_free_cores_reads_idle_time_from_proc_stat(monkeypatch):
+    """Two /proc/stat samples 100 of 200 jiffies idle apart: half the machine is free."""
+    samples = iter(["cpu  100 0 100 800 0 0 0 0 0 0\n", "cpu  150 0 150 880 20 0 0 0 0 0\n"])
+
+    class Stat:
+        def __init__(self, *args, **kwargs):
+            self.line = next(samples)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def readline(self):
+            return self.line
+
+    monkeypatch.setattr("builtins.open", Stat)
+    monkeypatch.setattr(os, "cpu_count", lambda: 4)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
+    assert train.free_cores(sample_s=0.0) == pytest.approx(2.0)  # 4 * (100 / 200)
 
 
 @pytest.mark.parametrize(

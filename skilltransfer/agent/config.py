@@ -7,7 +7,9 @@ config is built from this class (`skilltransfer.schema`), so there is one set of
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
+
+from skilltransfer.options import check_ranges, option
 
 IMPLS = ("auto", "reference", "fast")
 SVGD_SPACES = ("action", "pretanh")
@@ -17,26 +19,40 @@ SVGD_SPACES = ("action", "pretanh")
 class SQLConfig:
     """Soft Q-Learning hyperparameters (see `skilltransfer.agent.sql` for the equations)."""
 
-    impl: str = "auto"  # reference (autograd, the spec) | fast (hand-written, CPU) | auto
-    hidden: list[int] = field(default_factory=lambda: [128, 128])
-    q_lr: float = 3e-4
-    sampler_lr: float = 3e-4
-    gamma: float = 0.99
-    alpha: float = 1.0  # temperature of pi(a|s) ~ exp(Q(s, a) / alpha)
-    reward_scale: float = 30.0  # the authors' code has no alpha: reward_scale plays 1 / alpha
-    batch_size: int = 128
-    value_particles: int = 16  # K: uniform samples for the soft value
-    svgd_particles: int = 16  # M: sampler particles per state, fixed + updated
-    kernel_update_ratio: float = 0.5  # fraction of the M particles that are "fixed"
-    target_update_interval: int = 1000  # hard copy every N updates (used when tau == 0)
-    tau: float = 0.0  # Polyak rate per update; > 0 replaces the hard copy
-    svgd_space: str = "action"  # action: SVGD on the box | pretanh: on u, a = tanh(u)
-    double_q: bool = False  # clipped double Q: min of two Q networks in the target and SVGD
-    # Fine-tuning schedule (Haarnoja et al. 2017, 5.3): over the first `anneal_updates`
-    # updates alpha goes log-linearly to `alpha_final` and the fixed SVGD particles linearly
-    # down to 1. 0 = no schedule.
-    anneal_updates: int = 0
-    alpha_final: float = 1e-3
+    impl: str = option(
+        "auto", "reference (autograd, the spec) | fast (hand-written, CPU) | auto", choices=IMPLS
+    )
+    hidden: list[int] = option(
+        help="hidden layer widths of Q and the sampler", ge=1, factory=lambda: [128, 128]
+    )
+    q_lr: float = option(3e-4, "Adam learning rate of Q", gt=0)
+    sampler_lr: float = option(3e-4, "Adam learning rate of the sampler", gt=0)
+    gamma: float = option(0.99, "discount", ge=0, lt=1)
+    alpha: float = option(1.0, "temperature of pi(a|s) ~ exp(Q(s, a) / alpha)", gt=0)
+    reward_scale: float = option(
+        30.0, "rewards are multiplied by this (1 / alpha in the authors' code)", gt=0
+    )
+    batch_size: int = option(128, "minibatch size", ge=1)
+    value_particles: int = option(16, "K uniform action samples for the soft value", ge=1)
+    svgd_particles: int = option(16, "M sampler particles per state (fixed + updated)", ge=2)
+    kernel_update_ratio: float = option(
+        0.5, "fraction of the M particles that are fixed", gt=0, lt=1
+    )
+    target_update_interval: int = option(
+        1000, "hard target copy every N updates (when tau = 0)", ge=1
+    )
+    tau: float = option(0.0, "Polyak rate per update; > 0 replaces the hard copy", ge=0, le=1)
+    svgd_space: str = option(
+        "action", "action: SVGD on the box | pretanh: on u with a = tanh(u)", choices=SVGD_SPACES
+    )
+    double_q: bool = option(False, "clipped double Q: min of two Qs in the target and SVGD energy")
+    # The paper's fine-tuning schedule (Haarnoja et al. 2017, 5.3): over the first
+    # `anneal_updates` updates alpha goes log-linearly to `alpha_final` and the fixed SVGD
+    # particles linearly down to 1.
+    anneal_updates: int = option(
+        0, "updates over which alpha and the fixed particles anneal; 0 = off", ge=0
+    )
+    alpha_final: float = option(1e-3, "alpha at the end of the schedule", gt=0)
 
     @classmethod
     def from_dict(cls, values: dict) -> SQLConfig:
@@ -45,7 +61,9 @@ class SQLConfig:
         unknown = sorted(set(values) - known)
         if unknown:
             raise ValueError(f"unknown agent keys {unknown}; valid: {sorted(known)}")
-        return cls(**values)
+        config = cls(**values)
+        check_ranges(config)
+        return config
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -32,8 +32,6 @@ TRANSFER_PARTS = {
 
 def prepare(ref: str, cfg: DictConfig, overrides: list[str]) -> Initialisation:
     """Load and check the source checkpoint; align the network sizes with it."""
-    if cfg.transfer not in TRANSFER_PARTS:
-        raise UserError(f"unknown transfer '{cfg.transfer}'; valid: {', '.join(TRANSFER_PARTS)}")
     registry = Registry(cfg.get("registry"))
     tensors, source = registry.load(ref)
     env = make_env(cfg.task, seed=cfg.seed)

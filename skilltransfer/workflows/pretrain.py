@@ -7,9 +7,7 @@ buffer is not saved, so a resumed run refills `train.min_replay` transitions fir
 
 from __future__ import annotations
 
-from omegaconf import OmegaConf
-
-from skilltransfer.config import load_config, save_config
+from skilltransfer.config import load_config, save_config, saved_config
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Registry
 from skilltransfer.workflows.train import Initialisation, split_from, train
@@ -26,7 +24,7 @@ def main(argv: list[str]) -> int:
     if cfg.resume:
         # Continue the saved run with its own config, in the same checkpoint version.
         tensors, checkpoint = Registry(cfg.registry).load(cfg.resume)
-        stored = OmegaConf.create(checkpoint.metadata["config"])
+        stored = saved_config(checkpoint.metadata["config"])
         stored.registry = cfg.registry
         if any(o.startswith("steps=") for o in overrides):  # the one thing a resume may change
             stored.steps = cfg.steps

@@ -9,18 +9,21 @@ overwrites a good checkpoint.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from skilltransfer.agent import SQLConfig, make_agent, resolve_impl
 from skilltransfer.agent.fast.allocator import keep_freed_memory
+from skilltransfer.config import to_typed
 from skilltransfer.diagnostics import evaluation_diagnostics
 from skilltransfer.envs import ObservationFlattener, make_env, task_info
 from skilltransfer.episodes import run_episode
@@ -30,6 +33,7 @@ from skilltransfer.registry import Checkpoint, Registry
 from skilltransfer.replay import ReplayBuffer
 from skilltransfer.rollouts import RolloutLogger
 from skilltransfer.runlog import RunLog
+from skilltransfer.schema import TrainCommon
 
 TRAIN_FIELDS = [
     "env_steps",
@@ -80,12 +84,12 @@ def default_threads(jobs: int = 1) -> int:
     return max(1, int(free_cores() + 0.5) // max(1, jobs))
 
 
-def setup_torch(cfg: DictConfig, jobs: int = 1) -> torch.device:
+def setup_torch(cfg: Any, jobs: int = 1) -> torch.device:
     """Threads for the cores this process may use, and the device (`auto` picks CUDA)."""
-    threads = int(cfg.get("threads", 0)) or default_threads(jobs)
+    threads = int(cfg.threads) or default_threads(jobs)
     torch.set_num_threads(threads)
     keep_freed_memory()  # process-wide: no page faults on the updates' activations
-    device = str(cfg.get("device", "cpu"))
+    device = str(cfg.device)
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
     if device.startswith("cuda") and not torch.cuda.is_available():
@@ -121,7 +125,7 @@ class Initialisation:
 
 
 def train(
-    cfg: DictConfig,
+    cfg: DictConfig | TrainCommon,
     run_dir: Path,
     *,
     name: str,
@@ -147,7 +151,7 @@ class Trainer:
 
     def __init__(
         self,
-        cfg: DictConfig,
+        cfg: DictConfig | TrainCommon,
         run_dir: Path,
         *,
         name: str,
@@ -156,15 +160,16 @@ class Trainer:
         resume: bool,
         parent: str | None,
     ) -> None:
+        cfg = to_typed(cfg)  # once: the loop reads plain attributes
         self.cfg, self.run_dir, self.name, self.parent = cfg, run_dir, name, parent
-        device = setup_torch(cfg, jobs=int(cfg.get("jobs", 1)))
+        device = setup_torch(cfg, jobs=getattr(cfg, "jobs", 1))
         run_dir.mkdir(parents=True, exist_ok=True)
         self.family = task_info(cfg.task).family
         self.env = make_env(cfg.task, seed=cfg.seed)
         self.eval_env = make_env(cfg.task, seed=cfg.seed + EVAL_SEED_OFFSET)
         self.flatten = ObservationFlattener(self.env.observation_spec())
         act_dim = int(np.prod(self.env.action_spec().shape))
-        self.agent_cfg = agent_config(OmegaConf.to_container(cfg.agent, resolve=True), "agent")
+        self.agent_cfg = cfg.agent
         try:
             self.impl, impl_reason = resolve_impl(self.agent_cfg, device)
         except ValueError as error:
@@ -172,11 +177,11 @@ class Trainer:
         self.agent = make_agent(self.flatten.dim, act_dim, self.agent_cfg, cfg.seed, device)
         capacity = min(cfg.train.replay_size, max(cfg.steps, 1))
         self.buffer = ReplayBuffer(capacity, self.flatten.dim, act_dim, cfg.seed, device)
-        self.registry = Registry(cfg.get("registry"))
-        self.config_dict = OmegaConf.to_container(cfg, resolve=True)
+        self.registry = Registry(cfg.registry)
+        self.config_dict = dataclasses.asdict(cfg)
         self.specs = spec_metadata(self.env, self.flatten)
         # finetune: the first episodes come from the pretrained policy alone, before any update
-        self.prefill_episodes = int(cfg.get("prefill_episodes", 0))
+        self.prefill_episodes = getattr(cfg, "prefill_episodes", 0)
 
         # The loop's schedule as plain ints: an OmegaConf lookup costs ~3-10 us, several per step.
         self.total_steps = int(cfg.steps)

@@ -1,0 +1,145 @@
+"""The typed configuration of every training command: the one source of keys, defaults, types
+and valid ranges.
+
+Each command's Hydra config (`conf/<command>.yaml`) starts from its schema below, registered
+in Hydra's ConfigStore, so Hydra refuses unknown keys and wrong types; the task's defaults
+(`conf/task_defaults/`) and the command line layer on top. `skilltransfer.config.load_config`
+then converts the result once into these dataclasses (`to_typed`) and checks every range, so
+the trainer reads plain attributes and a bad value stops the command in one line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import MISSING, dataclass
+
+from hydra.core.config_store import ConfigStore
+
+from skilltransfer.agent.config import SQLConfig
+from skilltransfer.options import option
+
+TRANSFERS = ("all", "sampler", "q")
+DEVICES_HELP = "cpu | cuda | cuda:N | auto (CUDA when available)"
+
+
+@dataclass
+class TrainSection:
+    min_replay: int = option(1000, "transitions collected before the first update", ge=1)
+    updates_per_step: int = option(1, "SQL updates per environment step", ge=1)
+    replay_size: int = option(1_000_000, "replay buffer capacity (transitions)", ge=1)
+    log_interval: int = option(1000, "env steps between log lines and metrics.csv rows", ge=1)
+    save_interval: int = option(0, "env steps between checkpoint saves; 0 = only at the end", ge=0)
+
+
+@dataclass
+class EvalSection:
+    interval: int = option(5000, "env steps between evaluations (also one at step 0)", ge=1)
+    episodes: int = option(5, "episodes per evaluation", ge=1)
+    deterministic: bool = option(True, "freeze the sampler's noise at zero")
+
+
+@dataclass
+class RolloutsSection:
+    eval: bool = option(True, "log evaluation episodes to MCAP")
+    train_every: int = option(0, "log every N-th training episode; 0 = none", ge=0)
+    render: bool = option(False, "camera frames in the MCAP (needs MUJOCO_GL=egl or osmesa)")
+
+
+@dataclass
+class TrainCommon:
+    """Keys shared by pretrain, finetune and compare-transfer's runs."""
+
+    task: str = option(MISSING, "task name (see `skilltransfer tasks`)")
+    seed: int = option(0, "seed of the agent, the replay and the environments", ge=0)
+    steps: int = option(10_000, "environment steps", ge=1)
+    registry: str | None = option(
+        None, "registry root; else $SKILLTRANSFER_REGISTRY, else ./checkpoints"
+    )
+    device: str = option("cpu", DEVICES_HELP)
+    threads: int = option(0, "torch threads; 0 = the free cores, divided by parallel jobs", ge=0)
+    train: TrainSection = option(factory=TrainSection)
+    eval: EvalSection = option(factory=EvalSection)
+    rollouts: RolloutsSection = option(factory=RolloutsSection)
+    tensorboard: bool = option(
+        False, "also log to TensorBoard (pip install 'skilltransfer[tensorboard]')"
+    )
+    agent: SQLConfig = option(factory=SQLConfig)
+
+
+@dataclass
+class PretrainConfig(TrainCommon):
+    task: str = option("multigoal", "task name (see `skilltransfer tasks`)")
+    name: str | None = option(None, "checkpoint name; defaults to the task name")
+    resume: str | None = option(None, "checkpoint reference to continue from (its own config)")
+
+
+@dataclass
+class FinetuneConfig(TrainCommon):
+    name: str | None = option(None, "checkpoint name for the result; defaults to the task name")
+    transfer: str = option(
+        "all",
+        "what is copied from --from: all (Q, target Q, sampler) | sampler | q",
+        choices=TRANSFERS,
+    )
+    prefill_episodes: int = option(
+        0, "episodes of the pretrained policy before the first update", ge=0
+    )
+
+
+@dataclass
+class CompareJobConfig(FinetuneConfig):
+    """One run of a compare-transfer sweep."""
+
+    arm: str = option("scratch", "scratch | a checkpoint reference")
+    jobs: int = option(1, "parallel jobs of the sweep (sets torch threads per job)", ge=1)
+
+
+@dataclass
+class ReportSection:
+    reps: int = option(2000, "bootstrap resamples", ge=1)
+    seed: int = option(0, "bootstrap seed", ge=0)
+
+
+@dataclass
+class CompareConfig(FinetuneConfig):
+    seeds: int = option(3, "seeds per arm: seed, seed + 1, ...", ge=1)
+    jobs: int = option(0, "parallel runs; 0 = one per core (capped by the number of runs)", ge=0)
+    threshold: float | None = option(
+        None, "time-to-threshold level; null = 90% of the way to scratch's final IQM"
+    )
+    report: ReportSection = option(factory=ReportSection)
+
+
+@dataclass
+class EvaluateRollouts:
+    render: bool = option(False, "camera frames in the MCAP (needs MUJOCO_GL=egl or osmesa)")
+
+
+@dataclass
+class EvaluateConfig:
+    task: str = option("multigoal", "task to evaluate on")
+    seed: int = option(0, "environment and policy seed", ge=0)
+    episodes: int = option(10, "episodes", ge=1)
+    deterministic: bool = option(False, "freeze the noise; stochastic shows every mode")
+    registry: str | None = option(
+        None, "registry root; else $SKILLTRANSFER_REGISTRY, else ./checkpoints"
+    )
+    device: str = option("cpu", DEVICES_HELP)
+    threads: int = option(0, "torch threads; 0 = the free cores", ge=0)
+    rollouts: EvaluateRollouts = option(factory=EvaluateRollouts)
+    figure: bool = option(True, "multigoal only: trajectories over the cost contours")
+
+
+SCHEMAS: dict[str, type] = {
+    "pretrain": PretrainConfig,
+    "finetune": FinetuneConfig,
+    "evaluate": EvaluateConfig,
+    "compare-transfer": CompareConfig,
+    "compare_job": CompareJobConfig,
+}
+
+
+def register() -> None:
+    """Put every schema into Hydra's ConfigStore as `<app>_schema` (idempotent)."""
+    store = ConfigStore.instance()
+    for app, schema in SCHEMAS.items():
+        store.store(name=f"{app}_schema", node=schema)
