@@ -22,7 +22,7 @@ import time
 
 import torch
 
-from skilltransfer.agent.sql import SQLAgent, SQLConfig
+from skilltransfer.agent import SQLConfig, make_agent
 
 
 def main() -> None:
@@ -39,8 +39,8 @@ def main() -> None:
         "next_obs": torch.randn(batch_size, obs_dim),
         "discount": torch.ones(batch_size),
     }
-    eager = SQLAgent(obs_dim, act_dim, SQLConfig(), seed=0)
-    compiled = SQLAgent(obs_dim, act_dim, SQLConfig(), seed=0)
+    eager = make_agent(obs_dim, act_dim, SQLConfig(), seed=0)
+    compiled = make_agent(obs_dim, act_dim, SQLConfig(), seed=0)
     start = time.perf_counter()
     for net in (compiled.q, compiled.q_target, compiled.sampler):
         net.body = torch.compile(net.body, mode=args.mode, dynamic=False)
@@ -48,7 +48,7 @@ def main() -> None:
         compiled.update(batch)
     compile_s = time.perf_counter() - start
 
-    def best_ms(agent: SQLAgent) -> float:
+    def best_ms(agent) -> float:
         times = []
         for _ in range(7):
             start = time.perf_counter()

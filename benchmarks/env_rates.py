@@ -20,7 +20,7 @@ import time
 import numpy as np
 import torch
 
-from skilltransfer.agent.sql import SQLAgent, SQLConfig
+from skilltransfer.agent import SQLConfig, make_agent
 from skilltransfer.envs import ObservationFlattener, make_env
 from skilltransfer.replay import ReplayBuffer
 
@@ -35,7 +35,7 @@ def raw_rate(env, steps: int, rng: np.random.Generator) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def collection_rate(env, flatten, agent: SQLAgent, buffer: ReplayBuffer, steps: int) -> float:
+def collection_rate(env, flatten, agent, buffer: ReplayBuffer, steps: int) -> float:
     timestep = env.reset()
     obs = flatten(timestep.observation)
     start = time.perf_counter()
@@ -55,7 +55,7 @@ def measure(task: str, steps: int, repeats: int) -> dict:
     env = make_env(task, seed=0)
     flatten = ObservationFlattener(env.observation_spec())
     act_dim = int(np.prod(env.action_spec().shape))
-    agent = SQLAgent(flatten.dim, act_dim, SQLConfig(), seed=0)
+    agent = make_agent(flatten.dim, act_dim, SQLConfig(), seed=0)
     buffer = ReplayBuffer(steps * (repeats + 1), flatten.dim, act_dim)
     rng = np.random.default_rng(0)
     raw_rate(env, min(steps, 300), rng)  # warm caches before timing

@@ -10,7 +10,7 @@ For a layer with R input rows, I inputs and O outputs:
     weight gradient      (O, R, I)    grad_W = grad_out^T @ input
     input gradient       (R, O, I)    grad_in = grad_out @ W
 
-The networks apply their first layer in two parts (see `skilltransfer.agent.networks`): the
+The networks apply their first layer in two parts (see `skilltransfer.agent.fast.networks`): the
 state part at the states' own rows, the action/noise part at the particles' rows. With batch B,
 value particles K, fixed and updated SVGD particles F and U, observation size o, action size d
 and hidden widths h_1 .. h_L, one update performs

@@ -4,7 +4,8 @@
 
 Each revision's `skilltransfer` (and `tasks`) is exported with `git archive` into a scratch
 folder and imported from there by a child process, which times, through APIs every revision
-has (`SQLAgent.update`, `SQLAgent.act`, `ReplayBuffer.add` / `sample`, `make_env`):
+has (the agent's `update` and `act`, `ReplayBuffer.add` / `sample`, `make_env`); where a
+revision has `agent.impl`, `HISTORY_IMPL=fast|reference` picks the implementation (fast):
 
 * `update_ms`: wall ms per `agent.update(buffer.sample(128))`, defaults, cheetah_run sizes;
 * `update_cpu_ms`: the same in process CPU time, which a busy machine inflates much less;
@@ -36,7 +37,6 @@ def child(updates: int) -> dict:
     import numpy as np
     from env_rates import collection_rate  # the same loop as the harness's (benchmarks/)
 
-    from skilltransfer.agent.sql import SQLAgent, SQLConfig
     from skilltransfer.envs import ObservationFlattener, make_env
     from skilltransfer.replay import ReplayBuffer
 
@@ -54,7 +54,7 @@ def child(updates: int) -> dict:
     for row in rows:
         buffer.add(*row)
     add_us = (time.perf_counter() - start) / len(rows) * 1e6
-    agent = SQLAgent(obs_dim, act_dim, SQLConfig(), seed=0)
+    agent = build_agent(obs_dim, act_dim, os.environ.get("HISTORY_IMPL", "fast"))
     start = time.perf_counter()
     for _ in range(2000):
         buffer.sample(128)
@@ -73,6 +73,21 @@ def child(updates: int) -> dict:
     act_us = (time.perf_counter() - start) / 5000 * 1e6
     collect = collection_rate(env, flatten, agent, buffer, 3000)
     return dict(zip(FIELDS, [update_ms, update_cpu_ms, act_us, add_us, sample_us, collect]))
+
+
+def build_agent(obs_dim: int, act_dim: int, impl: str):
+    """The default agent of `impl` (fast or reference) where the revision has both; before
+    agent.impl existed (< the reference agent) the only agent, the hand-written one."""
+    try:
+        from skilltransfer.agent import SQLConfig, make_agent
+    except ImportError:
+        from skilltransfer.agent.sql import SQLAgent, SQLConfig
+
+        return SQLAgent(obs_dim, act_dim, SQLConfig(), seed=0)
+    from skilltransfer.agent.fast.allocator import keep_freed_memory
+
+    keep_freed_memory()  # what the training entry point does (it moved out of the agent)
+    return make_agent(obs_dim, act_dim, SQLConfig(impl=impl), seed=0)
 
 
 def export(rev: str, root: Path) -> Path:

@@ -11,7 +11,7 @@ The ceiling is the same matrix products (`benchmarks/flops.py`) timed alone, in 
 one update, repeated the same way: what one update would take if it were nothing but its
 products. Each product is timed with `torch.matmul` into a preallocated output (MKL here) and,
 where PyTorch has it, with oneDNN's fp32 product (the library the agent's CPU layers use,
-`skilltransfer/agent/linear.py`); the ceiling takes the faster of the two for every product,
+`skilltransfer/agent/fast/linear.py`); the ceiling takes the faster of the two for every product,
 so it is the machine's practical limit, not one library's. The update's FLOP rate over the
 ceiling's is the fraction of that limit reached (1.0 = every non-matmul cost gone). Each
 repetition times the updates and then the products alone, back to back, and the fraction is
@@ -38,8 +38,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from flops import flops, update_products  # noqa: E402
 
-from skilltransfer.agent.linear import _onednn_works, cpu_backend, set_cpu_backend  # noqa: E402
-from skilltransfer.agent.sql import SQLAgent, SQLConfig  # noqa: E402
+from skilltransfer.agent.fast.linear import _onednn_works, cpu_backend, set_cpu_backend  # noqa: E402
+from skilltransfer.agent import SQLConfig, make_agent  # noqa: E402
 from skilltransfer.replay import ReplayBuffer  # noqa: E402
 
 
@@ -48,7 +48,7 @@ def sync(device: torch.device) -> None:
         torch.cuda.synchronize(device)
 
 
-def update_block(agent: SQLAgent, buffer: ReplayBuffer, updates: int) -> float:
+def update_block(agent, buffer: ReplayBuffer, updates: int) -> float:
     """Seconds per update over `updates` updates, as the training loop runs them."""
     batch = agent.config.batch_size
     sync(agent.device)
@@ -140,7 +140,7 @@ def main() -> None:
     obs_dim = ObservationFlattener(env.observation_spec()).dim
     act_dim = int(np.prod(env.action_spec().shape))
     config = SQLConfig()
-    agent = SQLAgent(obs_dim, act_dim, config, seed=0, device=device)
+    agent = make_agent(obs_dim, act_dim, config, seed=0, device=device)
     buffer = ReplayBuffer(10_000, obs_dim, act_dim, seed=0, device=device)
     rng = np.random.default_rng(0)
     for _ in range(5_000):
