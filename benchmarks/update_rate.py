@@ -38,8 +38,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from flops import flops, update_products  # noqa: E402
 
-from skilltransfer.agent.fast.linear import _onednn_works, cpu_backend, set_cpu_backend  # noqa: E402
 from skilltransfer.agent import SQLConfig, make_agent  # noqa: E402
+from skilltransfer.agent.fast.linear import _onednn_works, cpu_backend, set_cpu_backend  # noqa: E402
 from skilltransfer.replay import ReplayBuffer  # noqa: E402
 
 
