@@ -20,7 +20,6 @@ import time
 import numpy as np
 import torch
 
-from skilltransfer.agent import SQLConfig, make_agent
 from skilltransfer.envs import ObservationFlattener, make_env
 from skilltransfer.replay import ReplayBuffer
 
@@ -55,6 +54,9 @@ def measure(task: str, steps: int, repeats: int) -> dict:
     env = make_env(task, seed=0)
     flatten = ObservationFlattener(env.observation_spec())
     act_dim = int(np.prod(env.action_spec().shape))
+    from skilltransfer.agent import SQLConfig, make_agent  # here: history.py imports this
+    # module under older revisions, which lack make_agent
+
     agent = make_agent(flatten.dim, act_dim, SQLConfig(), seed=0)
     buffer = ReplayBuffer(steps * (repeats + 1), flatten.dim, act_dim)
     rng = np.random.default_rng(0)

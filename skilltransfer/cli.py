@@ -12,6 +12,7 @@ import os
 import sys
 
 from skilltransfer.errors import UserError
+from skilltransfer.platform import choose_gl_backend
 
 # subcommand -> (module, one-line help); each module has `main(argv: list[str]) -> int`.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -58,6 +59,7 @@ def command_help(command: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    choose_gl_backend()  # process-wide, so here: headless rendering without a DISPLAY
     if not argv or argv[0] in ("-h", "--help", "help"):
         print(usage())
         return 0 if argv else 2

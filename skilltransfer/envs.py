@@ -24,6 +24,7 @@ import numpy as np
 from dm_env import specs
 
 from skilltransfer.errors import suggest
+from skilltransfer.platform import choose_gl_backend
 
 
 @dataclass(frozen=True)
@@ -181,6 +182,7 @@ def catalog() -> dict[str, TaskInfo]:
     """All tasks by name (built once, on first use: importing dm_control takes a moment)."""
     global _CATALOG
     if _CATALOG is None:
+        choose_gl_backend()  # before dm_control's first import, for programs without the CLI
         logging.getLogger("absl").addFilter(_hide_suite_model_deprecation)
         _CATALOG = _catalog()
     return _CATALOG

@@ -3,6 +3,9 @@
 import pytest
 
 from skilltransfer.cli import main
+from skilltransfer.platform import choose_gl_backend
+
+choose_gl_backend()  # as the CLI does: tests that import dm_control directly render headless
 
 
 @pytest.fixture()
