@@ -5,7 +5,8 @@
 Each revision's `skilltransfer` (and `tasks`) is exported with `git archive` into a scratch
 folder and imported from there by a child process, which times, through APIs every revision
 has (the agent's `update` and `act`, `ReplayBuffer.add` / `sample`, `make_env`); where a
-revision has `agent.impl`, `HISTORY_IMPL=fast|reference` picks the implementation (fast):
+revision has `agent.impl`, `REV+reference` (or `REV+fast`, the default) picks the
+implementation, so `HEAD HEAD+reference` times both side by side:
 
 * `update_ms`: wall ms per `agent.update(buffer.sample(128))`, defaults, cheetah_run sizes;
 * `update_cpu_ms`: the same in process CPU time, which a busy machine inflates much less;
@@ -90,6 +91,11 @@ def build_agent(obs_dim: int, act_dim: int, impl: str):
     return make_agent(obs_dim, act_dim, SQLConfig(impl=impl), seed=0)
 
 
+def impl_of(rev: str) -> str:
+    """`REV+reference` -> reference; a plain revision -> fast."""
+    return rev.split("+", 1)[1] if "+" in rev else "fast"
+
+
 def export(rev: str, root: Path) -> Path:
     """`git archive` the revision's packages into root/<rev>."""
     target = root / rev.replace("/", "_")
@@ -118,14 +124,15 @@ def main() -> int:
         return 0
 
     with tempfile.TemporaryDirectory(prefix="skilltransfer-history-") as scratch:
-        trees = {rev: export(rev, Path(scratch)) for rev in args.revs}
+        trees = {rev: export(rev.split("+")[0], Path(scratch) / rev) for rev in args.revs}
         runs: dict[str, list[dict]] = {rev: [] for rev in args.revs}
         for rep in range(args.reps):
             for rev, tree in trees.items():
                 proc = subprocess.run(
                     [sys.executable, __file__, "--child", "--threads", str(args.threads),
                      "--updates", str(args.updates)],
-                    env={**os.environ, "PYTHONPATH": str(tree)}, cwd=scratch,
+                    env={**os.environ, "PYTHONPATH": str(tree), "HISTORY_IMPL": impl_of(rev)},
+                    cwd=scratch,
                     capture_output=True, text=True, check=True,
                 )  # fmt: skip
                 runs[rev].append(json.loads(proc.stdout.strip().splitlines()[-1]))
