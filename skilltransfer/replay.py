@@ -7,7 +7,7 @@ Layout. Each transition is one row of a float32 table, the fields side by side:
 so that sampling a batch is one `randint` and one `index_select` (a single gather of whole
 rows), and the fields handed to the agent are column views of the gathered rows: no per-field
 or per-index Python work. Inserting writes one row through a NumPy view of the host table
-(about 1 us; five small torch assignments took ~15 us, comparable to a cheetah step).
+(an order of magnitude cheaper than five small torch assignments; docs/performance.md).
 
 Device. On the CPU the table is the one NumPy writes into. On a GPU the host table (pinned
 memory) is the staging area and the device keeps a mirror: `sample` first copies the rows added

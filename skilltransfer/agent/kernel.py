@@ -16,7 +16,8 @@ def _squared_distances(fixed: torch.Tensor, updated: torch.Tensor) -> torch.Tens
 
     `cdist` from the differences, not through |x|^2 + |y|^2 - 2 x.y (which cancels badly for
     close particles, the very pairs the median bandwidth depends on); one fused kernel instead
-    of the difference tensor (B, F, U, d), its square and its sum (45 vs 136 us here).
+    of the difference tensor (B, F, U, d), its square and its sum (~3x faster; timings in
+    docs/performance.md).
     """
     return torch.cdist(fixed, updated, compute_mode="donot_use_mm_for_euclid_dist").square_()
 

@@ -183,7 +183,7 @@ class Trainer:
         # finetune: the first episodes come from the pretrained policy alone, before any update
         self.prefill_episodes = getattr(cfg, "prefill_episodes", 0)
 
-        # The loop's schedule as plain ints: an OmegaConf lookup costs ~3-10 us, several per step.
+        # The loop's schedule as plain ints (see docs/performance.md for what a lookup costs).
         self.total_steps = int(cfg.steps)
         self.min_replay, self.updates_per_step = cfg.train.min_replay, cfg.train.updates_per_step
         self.log_interval, self.save_interval = cfg.train.log_interval, cfg.train.save_interval

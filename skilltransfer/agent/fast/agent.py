@@ -88,8 +88,8 @@ class FastSQLAgent:
         )
         # Acting input [obs, xi], preallocated. On the CPU the sampler's forward pass for one
         # state runs in NumPy on views of its parameters: a 1-row MLP is ~10 small calls, and
-        # NumPy's per-call cost is a fraction of torch's (measured 6.6 vs 16 us per action, against
-        # a 23 us cheetah step; docs/performance.md). The noise still comes from the agent's
+        # NumPy's per-call cost is a fraction of torch's (timings: docs/performance.md, "Numbers
+        # behind comments in the code"). The noise still comes from the agent's
         # generator, so actions match the torch path draw for draw.
         self._act_in = torch.zeros(obs_dim + act_dim, device=self.device)
         self._act_noise = self._act_in[obs_dim:]

@@ -2,8 +2,8 @@
 
 An update allocates and frees a few 0.5-1 MB activation tensors (B*K x 128 floats). With
 glibc's default, dynamic thresholds, freed blocks at the top of the heap are handed back to
-the kernel and the next update touches fresh pages again: ~470 page faults and ~0.4 ms of a
-~5 ms update on the 2-core CPU of docs/performance.md. Two `mallopt` settings stop that:
+the kernel and the next update touches fresh pages again: hundreds of page faults, close to a
+tenth of an update (measured in docs/performance.md). Two `mallopt` settings stop that:
 
 * M_MMAP_THRESHOLD 32 MiB (glibc's maximum): blocks below it come from the heap, not from a
   fresh `mmap` each time (setting any threshold switches glibc's adaptive one off, so both

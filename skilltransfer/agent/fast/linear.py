@@ -14,9 +14,9 @@ same). So on the CPU both products go through oneDNN's `mkldnn::_linear_pointwis
 PyTorch's own compiler uses for CPU linear layers), with the ReLU fused into the forward one.
 
 oneDNN wants its source rows contiguous. For the weight gradient that source is g^T, a reduction
-over the rows: with g^T copied to contiguous memory first, oneDNN computes g^T x in 165 us for
-1024 rows against MKL's 376 us on g^T as a view (one thread; 95 vs 200 us with two). Below 512
-rows the copy does not pay and `torch.mm` does the product.
+over the rows: with g^T copied to contiguous memory first, oneDNN computes g^T x for 1024 rows
+about twice as fast as MKL on g^T as a view. Below 512 rows the copy does not pay and
+`torch.mm` does the product. (Timings: docs/performance.md, "Numbers behind comments".)
 
 `_linear_pointwise` is an internal op: `cpu_backend()` checks it exists and agrees with
 `torch.addmm` on a small product before using it, and `set_cpu_backend("blas")` switches back
@@ -76,12 +76,11 @@ def set_cpu_backend(name: str) -> None:
 def _onednn_ok(x: torch.Tensor, weight: torch.Tensor) -> bool:
     """Whether oneDNN should do x @ weight^T.
 
-    * Only products of at least 2^19 multiply-adds: a oneDNN call costs ~20 us of fixed
-      overhead against ~5 us for `addmm`, so smaller ones are faster with MKL (measured, one
-      thread: (128, 23) x (23, 128) 23 vs 11 us, (2048, 128) x (128, 1) 24 vs 18 us; from
-      (128, 128) x (128, 128) on oneDNN wins: 39 vs 51 us, and (1024, 128) x (128, 6) 34 vs 79).
+    * Only products of at least 2^19 multiply-adds: a oneDNN call has a fixed overhead several
+      times `addmm`'s, so smaller ones are faster with MKL; from (128, 128) x (128, 128) on,
+      oneDNN wins (the measured pairs are in docs/performance.md).
     * Only weights that are contiguous or transposed-contiguous: for another layout (a column
-      slice of the first layer's weight) it rebuilds its kernel on every call (~8 ms).
+      slice of the first layer's weight) it rebuilds its kernel on every call (milliseconds).
     """
     rows, inputs = x.shape
     outputs = weight.shape[0]

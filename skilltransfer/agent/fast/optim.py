@@ -4,7 +4,7 @@ Each network's parameters are views into one contiguous vector, with a gradient 
 same layout. The hand-written backward passes (`skilltransfer.agent.networks`) write into the
 gradient's views, and one Adam step, one target copy or one Polyak average is then a handful
 of operations on whole vectors, instead of `torch.optim`'s per-step Python (parameter groups,
-device grouping, state lookups: ~0.1-0.2 ms per step here against ~0.04 ms of arithmetic).
+device grouping, state lookups: several times the arithmetic; docs/performance.md has numbers).
 
 `Adam.state_dict()` has `torch.optim.Adam`'s format (per-parameter `exp_avg`, `exp_avg_sq`,
 `step`, and its parameter groups), so checkpoints keep their keys and older ones load.
