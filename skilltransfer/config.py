@@ -34,7 +34,7 @@ def _flat_keys(cfg: DictConfig, prefix: str = "") -> dict[str, object]:
     out: dict[str, object] = {}
     for key in cfg:
         value = cfg._get_node(key)
-        path = f"{prefix}{key}"
+        path = f"{prefix}{key!s}"
         if isinstance(value, DictConfig):
             out.update(_flat_keys(value, path + "."))
         else:
@@ -134,6 +134,7 @@ def to_typed(cfg: Any, schema: type | None = None) -> Any:
     `cfg` may be a composed DictConfig (typed already), a plain dict or DictConfig (a config
     saved in a checkpoint, merged onto `schema`), or a dataclass instance (returned checked).
     """
+    typed: Any
     if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):
         typed = cfg
     else:
@@ -160,7 +161,9 @@ def saved_config(values: dict) -> DictConfig:
         schema = SCHEMAS[app]
         if keys <= {f.name for f in dataclasses.fields(schema)}:
             try:
-                return OmegaConf.merge(OmegaConf.structured(schema), values)
+                merged = OmegaConf.merge(OmegaConf.structured(schema), values)
+                assert isinstance(merged, DictConfig)
+                return merged
             except Exception as error:
                 raise UserError(f"the saved config does not load: {_first_line(error)}") from None
     raise UserError(f"the saved config has keys no command knows: {sorted(keys)}")

@@ -138,5 +138,6 @@ def load_agent_state(
                 slots.setdefault(int(index), {})[slot] = value
         groups = (extra or {})["param_groups"][name]
         optim.load_state_dict({"state": slots, "param_groups": groups})
-    resumed = {"q_optim", "sampler_optim"} <= set(parts) and extra is not None
-    return int(extra["updates"]) if resumed else None
+    if extra is None or not {"q_optim", "sampler_optim"} <= set(parts):
+        return None  # weights only (a transfer): not a resume
+    return int(extra["updates"])

@@ -280,13 +280,20 @@ class SQLAgent:
 
     # State -------------------------------------------------------------------------------
     def modules(self) -> dict[str, nn.Module]:
-        out = {"q": self.q, "q_target": self.q_target, "sampler": self.sampler}
+        out: dict[str, nn.Module] = {
+            "q": self.q,
+            "q_target": self.q_target,
+            "sampler": self.sampler,
+        }
         if self.config.double_q:
             out.update(q2=self.q2, q2_target=self.q2_target)
         return out
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
-        out = {"q_optim": self.q_optim, "sampler_optim": self.sampler_optim}
+        out: dict[str, torch.optim.Optimizer] = {
+            "q_optim": self.q_optim,
+            "sampler_optim": self.sampler_optim,
+        }
         if self.config.double_q:
             out["q2_optim"] = self.q2_optim
         return out

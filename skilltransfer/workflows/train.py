@@ -160,8 +160,8 @@ class Trainer:
         resume: bool,
         parent: str | None,
     ) -> None:
-        cfg = to_typed(cfg)  # once: the loop reads plain attributes
-        self.cfg, self.run_dir, self.name, self.parent = cfg, run_dir, name, parent
+        cfg = typed = to_typed(cfg)  # once: the loop reads plain attributes
+        self.cfg, self.run_dir, self.name, self.parent = typed, run_dir, name, parent
         device = setup_torch(cfg, jobs=getattr(cfg, "jobs", 1))
         run_dir.mkdir(parents=True, exist_ok=True)
         self.family = task_info(cfg.task).family
@@ -178,7 +178,7 @@ class Trainer:
         capacity = min(cfg.train.replay_size, max(cfg.steps, 1))
         self.buffer = ReplayBuffer(capacity, self.flatten.dim, act_dim, cfg.seed, device)
         self.registry = Registry(cfg.registry)
-        self.config_dict = dataclasses.asdict(cfg)
+        self.config_dict = dataclasses.asdict(typed)
         self.specs = spec_metadata(self.env, self.flatten)
         # finetune: the first episodes come from the pretrained policy alone, before any update
         self.prefill_episodes = getattr(cfg, "prefill_episodes", 0)
@@ -248,11 +248,11 @@ class Trainer:
             self.evaluate()
         timestep = self.env.reset()
         obs, episode_return = self.flatten(timestep.observation), 0.0
-        recording = self._begin_train_episode()
+        recorder = self._begin_train_episode()  # the training-episode logger, if recording
         while self.env_steps < self.total_steps:
             action = self.agent.act(obs)
-            if recording:
-                self.train_recorder.add_step(timestep, action)
+            if recorder is not None:
+                recorder.add_step(timestep, action)
             timestep = self.env.step(action)
             next_obs = self.flatten(timestep.observation)
             self.buffer.add(obs, action, timestep.reward, next_obs, timestep.discount)
@@ -261,14 +261,14 @@ class Trainer:
             self.window_steps += 1
             self.maybe_update()
             if timestep.last():
-                if recording:
-                    self.train_recorder.add_step(timestep, None)
-                    self.train_recorder.end_episode()
+                if recorder is not None:
+                    recorder.add_step(timestep, None)
+                    recorder.end_episode()
                 self.episodes += 1
                 self.recent_returns.append(episode_return)
                 timestep, episode_return = self.env.reset(), 0.0
                 obs = self.flatten(timestep.observation)
-                recording = self._begin_train_episode()
+                recorder = self._begin_train_episode()
             self.log.advance(self.env_steps)
             self._scheduled_work()
         self.close_window()
@@ -293,14 +293,15 @@ class Trainer:
             self.close_window()  # never save weights that produced a NaN
             self.save(final=False)
 
-    def _begin_train_episode(self) -> bool:
-        every = int(self.cfg.rollouts.train_every)
+    def _begin_train_episode(self) -> RolloutLogger | None:
+        """The logger if this training episode is one to log (it has begun), else None."""
+        every = self.cfg.rollouts.train_every
         if self.train_recorder is None or every <= 0 or self.episodes % every:
-            return False
+            return None
         if self.env_steps >= self.cfg.steps:  # the budget ends with this reset
-            return False
+            return None
         self.train_recorder.begin_episode(self.episodes, "train")
-        return True
+        return self.train_recorder
 
     # Evaluation, logging, saving ----------------------------------------------------------
     def evaluate(self) -> None:

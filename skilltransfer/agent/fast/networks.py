@@ -119,7 +119,9 @@ class _PairMLP(nn.Module):
         self.linears: list[nn.Linear] = [m for m in self.net if isinstance(m, nn.Linear)]
         # The Parameter objects stay the same when their storage is re-pointed or loaded in
         # place, so the list is built once (the passes below run ~10 times per update).
-        self._layers = [(m.weight, m.bias) for m in self.linears]
+        self._layers: list[tuple[torch.Tensor, torch.Tensor]] = [
+            (m.weight, m.bias) for m in self.linears
+        ]
 
     def layers(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """(weight, bias) of each layer, first to last."""
@@ -181,7 +183,9 @@ class QNetwork(_PairMLP):
     def action_gradient(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """grad_a Q(s, a), shaped like the broadcast actions (the SVGD driving term)."""
         out, trace = self.traced(obs, action)
-        return trace.backward(torch.ones_like(out))
+        grad = trace.backward(torch.ones_like(out))
+        assert grad is not None  # without parameter gradients, backward returns the input's
+        return grad
 
 
 class Sampler(_PairMLP):
