@@ -1,4 +1,4 @@
-task: multigoal
+task: ???               # default: the checkpoint's own task
 seed: 0
 episodes: 10
 deterministic: false    # stochastic by default: shows every mode the policy learned

@@ -29,7 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 
 def usage() -> str:
-    lines = ["usage: skilltransfer COMMAND [ARGS...]", "", "commands:"]
+    lines = ["usage: skilltransfer COMMAND [ARGS...]  (or --version)", "", "commands:"]
     lines += [f"  {name:<18} {help_}" for name, (_, help_) in COMMANDS.items()]
     return "\n".join(lines)
 
@@ -39,6 +39,11 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0] in ("-h", "--help", "help"):
         print(usage())
         return 0 if argv else 2
+    if argv[0] in ("--version", "-V"):
+        from skilltransfer import __version__
+
+        print(f"skilltransfer {__version__}")
+        return 0
     command, rest = argv[0], argv[1:]
     try:
         if command not in COMMANDS:

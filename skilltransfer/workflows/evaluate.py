@@ -1,8 +1,9 @@
-"""`skilltransfer evaluate --from REF task=T [episodes=N] [seed=S] [deterministic=true]`.
+"""`skilltransfer evaluate --from REF [task=T] [episodes=N] [seed=S] [deterministic=true] [--json]`.
 
-Runs the checkpoint's policy, logs every episode to MCAP under `rollouts/`, and writes
-`summary.json`; on multigoal tasks also the paper's figure (`trajectories.png`) and which goal
-each episode reached.
+Runs the checkpoint's policy (on its own task unless `task=` names another of its family), logs
+every episode to MCAP under `rollouts/`, and writes `summary.json` and `run.json`; on multigoal
+tasks also the paper's figure (`trajectories.png`) and which goal each episode reached. stdout
+is a short text summary, or with `--json` the summary as one JSON object and nothing else.
 """
 
 from __future__ import annotations
@@ -13,31 +14,40 @@ from collections import Counter
 import numpy as np
 from omegaconf import OmegaConf
 
-from skilltransfer.agent.sql import SQLAgent, SQLConfig
 from skilltransfer.config import load_config, save_config
 from skilltransfer.envs import ObservationFlattener, make_env
 from skilltransfer.episodes import run_episode
 from skilltransfer.errors import UserError
+from skilltransfer.policy import load_policy
 from skilltransfer.provenance import provenance
 from skilltransfer.registry import Registry
 from skilltransfer.rollouts import RolloutLogger
-from skilltransfer.workflows.train import check_compatible, setup_torch, spec_metadata, split_from
+from skilltransfer.workflows.train import (
+    check_compatible,
+    setup_torch,
+    spec_metadata,
+    split_from,
+    write_json,
+)
 
 
 def main(argv: list[str]) -> int:
-    refs, overrides = split_from(argv)
+    as_json = "--json" in argv
+    refs, overrides = split_from([arg for arg in argv if arg != "--json"])
     if len(refs) != 1:
         raise UserError("evaluate needs exactly one --from REF (NAME, NAME@vN or a path)")
+    if not any(o.split("=", 1)[0].lstrip("+") == "task" for o in overrides):
+        # Default: the checkpoint's own task (the one task its specs surely fit).
+        registry = next((o.split("=", 1)[1] for o in overrides if o.startswith("registry=")), None)
+        task = Registry(registry or None).resolve(refs[0]).metadata["task"]
+        overrides = [f"task={task}", *overrides]
     cfg, run_dir = load_config("evaluate", overrides)
     device = setup_torch(cfg)
-    tensors, checkpoint = Registry(cfg.registry).load(refs[0])
+    policy = load_policy(refs[0], cfg.registry, seed=cfg.seed, device=device)
+    checkpoint = policy.checkpoint
     env = make_env(cfg.task, seed=cfg.seed)
     flatten = ObservationFlattener(env.observation_spec())
     check_compatible(checkpoint, spec_metadata(env, flatten), cfg.task)
-    agent_cfg = SQLConfig.from_dict(checkpoint.metadata["config"]["agent"])
-    act_dim = int(np.prod(env.action_spec().shape))
-    agent = SQLAgent(flatten.dim, act_dim, agent_cfg, seed=cfg.seed, device=device)
-    agent.load_state(tensors, parts=("q", "q_target", "sampler"))
     save_config(cfg, run_dir)
 
     meta = {
@@ -47,6 +57,15 @@ def main(argv: list[str]) -> int:
         "config": OmegaConf.to_container(cfg, resolve=True),
         **provenance(),
     }
+    run_info = {
+        "command": "evaluate",
+        "task": cfg.task,
+        "seed": int(cfg.seed),
+        "checkpoint": checkpoint.ref,
+        "config": meta["config"],
+        "provenance": provenance(),
+    }
+    write_json(run_dir / "run.json", run_info)
     recorder = RolloutLogger(run_dir / "rollouts", meta, env=env, render=cfg.rollouts.render)
     results = []
     try:
@@ -55,7 +74,7 @@ def main(argv: list[str]) -> int:
                 run_episode(
                     env,
                     flatten,
-                    lambda o: agent.act(o, deterministic=cfg.deterministic),
+                    lambda o: policy.act(o, deterministic=cfg.deterministic),
                     recorder,
                     episode=episode,
                     tag="eval",
@@ -79,8 +98,21 @@ def main(argv: list[str]) -> int:
     if cfg.task.startswith("multigoal"):
         summary.update(_multigoal_summary(env, results, run_dir, cfg.figure, checkpoint.ref))
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    print(json.dumps({k: v for k, v in summary.items() if k not in ("returns", "lengths")}))
-    print(f"rollouts and summary in {run_dir}")
+    write_json(run_dir / "run.json", {**run_info, "summary": summary})
+    if as_json:
+        print(json.dumps(summary))
+        return 0
+    kind = "deterministic" if cfg.deterministic else "stochastic"
+    print(
+        f"{checkpoint.ref} on {cfg.task} (seed {cfg.seed}, {kind}): return "
+        f"{summary['return_mean']:.4g} +- {summary['return_std']:.3g} over {len(results)} episodes"
+    )
+    if "goal_counts" in summary:
+        counts = ", ".join(f"{goal} {n}" for goal, n in summary["goal_counts"].items())
+        print(f"episodes ending at each paying goal: {counts}")
+    if "figure" in summary:
+        print(f"figure: {summary['figure']}")
+    print(f"rollouts, summary.json and run.json in {run_dir}")
     return 0
 
 

@@ -61,9 +61,15 @@ def main(argv: list[str]) -> int:
     refs, overrides = split_from(argv)
     if len(refs) != 1:
         raise UserError("finetune needs exactly one --from REF (NAME, NAME@vN or a path)")
+    run(refs[0], overrides)
+    return 0
+
+
+def run(ref: str, overrides: list[str]) -> Checkpoint:
+    """Compose the finetune config from `key=value` overrides and train from `ref`: the CLI's
+    and `skilltransfer.finetune`'s one path."""
     cfg, run_dir = load_config("finetune", overrides)
-    init = prepare(refs[0], cfg, overrides)
+    init = prepare(ref, cfg, overrides)
     save_config(cfg, run_dir)
     source = init.reference
-    train(cfg, run_dir, name=cfg.name or cfg.task, arm=source, init=init, parent=source)
-    return 0
+    return train(cfg, run_dir, name=cfg.name or cfg.task, arm=source, init=init, parent=source)

@@ -11,7 +11,7 @@ from omegaconf import OmegaConf
 
 from skilltransfer.config import load_config, save_config
 from skilltransfer.errors import UserError
-from skilltransfer.registry import Registry
+from skilltransfer.registry import Checkpoint, Registry
 from skilltransfer.workflows.train import Initialisation, split_from, train
 
 ALL_PARTS = ("q", "q_target", "sampler", "q_optim", "sampler_optim")
@@ -21,6 +21,13 @@ def main(argv: list[str]) -> int:
     refs, overrides = split_from(argv)
     if refs:
         raise UserError("pretrain takes no --from; to start from a checkpoint: finetune --from REF")
+    run(overrides)
+    return 0
+
+
+def run(overrides: list[str]) -> Checkpoint:
+    """Compose the pretrain config from `key=value` overrides and train: the CLI's and
+    `skilltransfer.pretrain`'s one path."""
     cfg, run_dir = load_config("pretrain", overrides)
     init, name = None, cfg.name or cfg.task
     if cfg.resume:
@@ -34,5 +41,4 @@ def main(argv: list[str]) -> int:
         extra = checkpoint.metadata["agent_extra"]
         init = Initialisation(tensors, extra, ALL_PARTS, checkpoint)
     save_config(cfg, run_dir)
-    train(cfg, run_dir, name=name, init=init, resume=init is not None)
-    return 0
+    return train(cfg, run_dir, name=name, init=init, resume=init is not None)

@@ -393,6 +393,9 @@ def _write_json(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
+write_json = _write_json  # atomic JSON write; evaluate's run.json uses it too
+
+
 def check_compatible(checkpoint: Checkpoint, specs: dict, task: str) -> None:
     """Refuse a checkpoint whose observation or action spec differs from the task's."""
     meta = checkpoint.metadata

@@ -1,0 +1,148 @@
+"""A Gymnasium view of any catalog task: `make_gym_env(task, seed=None, render_mode=None)`.
+
+The environment is `make_env(task, seed)` (actions in [-1, 1]^d, the task's own dynamics and
+reward) seen through Gymnasium's API: flat float32 observations in the order a checkpoint
+records them, a float32 Box action space, `terminated` when the task ends the episode
+(discount 0, e.g. multigoal's goals) and `truncated` at the time limit, and
+`render_mode="rgb_array"` frames (MuJoCo's offscreen renderer; a drawing for multigoal). So a
+`Policy` acts on it directly, and Stable-Baselines3 or CleanRL can train on any catalog task.
+
+Needs the optional extra: `pip install 'skilltransfer[gym]'`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from skilltransfer.envs import ObservationFlattener, episode_steps, make_env, task_info
+from skilltransfer.errors import UserError
+
+try:
+    import gymnasium
+    from gymnasium import spaces
+except ImportError:  # the extra is missing: say so when someone asks for an env
+    gymnasium = None
+
+RENDER_SIZE = (240, 320)  # height, width of rgb_array frames
+
+
+def make_gym_env(
+    task: str, seed: int | None = None, render_mode: str | None = None
+) -> gymnasium.Env:
+    """A `gymnasium.Env` for catalog task `task`.
+
+    Args:
+        task: a catalog task (`skilltransfer tasks`).
+        seed: seeds the task as `make_env(task, seed)` does (None: a random seed); the first
+            `reset()` without a seed starts from it, `reset(seed=S)` rebuilds the task with S.
+        render_mode: None or "rgb_array".
+
+    Raises:
+        skilltransfer.errors.UserError: unknown task or render mode, or gymnasium missing.
+    """
+    if gymnasium is None:
+        raise UserError("make_gym_env needs gymnasium: pip install 'skilltransfer[gym]'")
+    task_info(task)  # an unknown task names the close ones before anything is built
+    if render_mode not in SkillTransferEnv.metadata["render_modes"] + [None]:
+        raise UserError(f"unknown render_mode '{render_mode}'; valid: None, rgb_array")
+    return SkillTransferEnv(task, seed, render_mode)
+
+
+_Base = gymnasium.Env if gymnasium is not None else object
+
+
+class SkillTransferEnv(_Base):
+    """`make_env(task)` as a Gymnasium environment (build it with `make_gym_env`)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, task: str, seed: int | None, render_mode: str | None) -> None:
+        self.task, self.render_mode = task, render_mode
+        if seed is None:
+            seed = int(np.random.SeedSequence().generate_state(1)[0] >> 1)
+        self._build(seed)
+        flat_dim = self._flatten.dim
+        self.observation_space = spaces.Box(-np.inf, np.inf, (flat_dim,), np.float32)
+        act_dim = int(self._env.action_spec().shape[0])
+        self.action_space = spaces.Box(-1.0, 1.0, (act_dim,), np.float32)
+        self.max_episode_steps = episode_steps(self._env)  # None: no time limit
+        fps = _control_fps(self._env)
+        if fps:
+            self.metadata = {**self.metadata, "render_fps": fps}
+
+    def _build(self, seed: int) -> None:
+        old = getattr(self, "_env", None)
+        if old is not None and hasattr(old, "close"):
+            old.close()
+        self._env = make_env(self.task, seed=seed)
+        self._flatten = ObservationFlattener(self._env.observation_spec())
+        self._started = False
+
+    @property
+    def dm_env(self):
+        """The underlying dm_env environment (actions in [-1, 1])."""
+        return self._env
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        if seed is not None:
+            self._build(seed)  # dm_control tasks take their randomness at construction
+        timestep = self._env.reset()
+        self._started = True
+        return self._flatten(timestep.observation), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        timestep = self._env.step(np.asarray(action, dtype=np.float64))
+        done = timestep.last()
+        terminated = bool(done and timestep.discount == 0.0)
+        truncated = bool(done and not terminated)
+        if done:
+            self._started = False
+        observation = self._flatten(timestep.observation)
+        return observation, float(timestep.reward or 0.0), terminated, truncated, {}
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        height, width = RENDER_SIZE
+        physics = getattr(self._env, "physics", None)
+        if physics is None:
+            return _draw_plane(self._env.unwrapped, height, width)
+        return physics.render(height=height, width=width, camera_id=0)
+
+    def close(self) -> None:
+        if hasattr(self._env, "close"):
+            self._env.close()
+
+
+def _control_fps(env) -> int | None:
+    control = getattr(getattr(env, "unwrapped", env), "control_timestep", None)
+    if callable(control):
+        return max(1, round(1.0 / control()))
+    return None
+
+
+def _draw_plane(task, height: int, width: int) -> np.ndarray:
+    """A frame of a 2-D point task (multigoal): goals as rings, paying ones filled, the point."""
+    frame = np.full((height, width, 3), 255, np.uint8)
+    bound = float(task.bound)
+    scale = (min(height, width) - 1) / (2 * bound)
+    rows, cols = np.mgrid[0:height, 0:width]
+    x = (cols - (width - 1) / 2) / scale
+    y = ((height - 1) / 2 - rows) / scale
+    for goal in task.cost_goals:
+        distance = np.hypot(x - goal[0], y - goal[1])
+        paying = any(np.allclose(goal, g) for g in task.paying_goals)
+        inside = (
+            distance < task.goal_radius if paying else np.abs(distance - task.goal_radius) < 0.08
+        )
+        frame[inside] = (80, 160, 80) if paying else (120, 120, 120)
+    position = task._position
+    frame[np.hypot(x - position[0], y - position[1]) < 0.25] = (200, 30, 30)
+    return frame
