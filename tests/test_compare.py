@@ -1,12 +1,14 @@
 """compare-transfer: a real (tiny) sweep through Hydra's launcher, and the --runs round trip."""
 
 import json
+import sys
 
 from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 
 from skilltransfer.cli import main
 from skilltransfer.config import CONF_DIR
+from skilltransfer.workflows.compare import prefixed_stderr
 
 TINY = [
     "steps=100",
@@ -17,7 +19,7 @@ TINY = [
 ]
 
 
-def test_compare_transfer_sweep_report_and_rebuild(pretrained, capsys):
+def test_compare_transfer_sweep_report_and_rebuild(pretrained, capfd):
     argv = [
         "compare-transfer",
         "--from",
@@ -52,6 +54,20 @@ def test_compare_transfer_sweep_report_and_rebuild(pretrained, capsys):
     assert schedules == {(0, 50, 100)}
     assert {r["config"]["agent"]["reward_scale"] for r in runs} == {0.1}
 
+    # checkpoints named by arm and seed; parallel runs' lines labelled with both
+    assert sorted(r["checkpoint"] for r in runs) == [
+        "multigoal_single-from-base-seed0@v1",
+        "multigoal_single-from-base-seed1@v1",
+        "multigoal_single-scratch-seed0@v1",
+        "multigoal_single-scratch-seed1@v1",
+    ]
+    err = capfd.readouterr().err
+    evals = [line for line in err.splitlines() if "eval at step" in line]
+    assert len(evals) == 12 and all(line.startswith("[") for line in evals), evals
+    assert any(line.startswith("[from base@v1 seed 1] eval at step 100") for line in evals)
+    assert "warning: only 2 seeds" in err  # too few seeds for trustworthy intervals, in words
+    assert "> **Warning:** only 2 seeds" in (cmp / "report.md").read_text()
+
     live = (cmp / "metrics.json").read_text()
     (cmp / "metrics.json").unlink()
     assert main(["compare-transfer", "--runs", str(cmp / "runs")]) == 0
@@ -65,6 +81,22 @@ def test_compare_transfer_user_errors(pretrained, capsys):
     assert "does not match" in capsys.readouterr().err
     assert main(["compare-transfer", "--runs", str(pretrained / "nowhere")]) == 2
     assert "nowhere" in capsys.readouterr().err
+    # a plain pretrain folder is no comparison: refused, nothing written into it
+    assert main(["compare-transfer", "--runs", str(pretrained / "pre")]) == 2
+    assert "is not a compare-transfer run" in capsys.readouterr().err
+    assert not (pretrained / "pre" / "report.md").exists()
+
+
+def test_parallel_runs_label_their_lines(capsys):
+    with prefixed_stderr("[scratch seed 1] "):
+        print("eval at step 0", file=sys.stderr)
+        sys.stderr.write("a\nb")
+        sys.stderr.write("c\n")
+        assert not sys.stderr.isatty()  # plain lines, no progress bars
+    print("after", file=sys.stderr)
+    assert capsys.readouterr().err == (
+        "[scratch seed 1] eval at step 0\n[scratch seed 1] a\n[scratch seed 1] bc\nafter\n"
+    )
 
 
 def test_slurm_launcher_config_composes():

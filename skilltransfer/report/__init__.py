@@ -5,7 +5,7 @@
 `document` (metrics.json, report.md, report.html).
 """
 
-from skilltransfer.report.document import build_report, write_report
+from skilltransfer.report.document import build_report, few_seeds_warning, write_report
 from skilltransfer.report.metrics import compare
 from skilltransfer.report.plots import plot_curves
 from skilltransfer.report.runs import Run, find_runs, group_by_arm, load_run
@@ -14,6 +14,7 @@ __all__ = [
     "Run",
     "build_report",
     "compare",
+    "few_seeds_warning",
     "find_runs",
     "group_by_arm",
     "load_run",

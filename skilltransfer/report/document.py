@@ -72,7 +72,27 @@ code, pre { background: #f6f6f6; padding: 0.1rem 0.3rem; }
 pre { padding: 0.6rem; overflow-x: auto; }
 img { max-width: 100%; }
 .muted { color: #666; }
+.warning { background: #fff4e5; border-left: 4px solid #e68a00; padding: 0.5rem 0.8rem; }
 """
+
+
+# Fewer seeds than this per arm and the report says in words that its intervals are unreliable.
+MIN_SEEDS = 5
+
+
+def few_seeds_warning(metrics: dict[str, Any]) -> str | None:
+    """The warning for a comparison with fewer than MIN_SEEDS seeds in some arm, else None."""
+    counts = [len(entry["seeds"]) for entry in metrics["arms"].values()]
+    fewest = min(counts) if counts else 0
+    if fewest >= MIN_SEEDS:
+        return None
+    return (
+        f"only {fewest} seed{'s' if fewest != 1 else ''} in the smallest arm (fewer than "
+        f"{MIN_SEEDS}): the confidence intervals are unreliable. A bootstrap over so few seeds "
+        "has only a handful of distinct resamples, so an interval can look certain when it is "
+        "not (P(improvement) 1.00 [1.00, 1.00] with 2 seeds only says both transferred seeds "
+        f"beat both scratch seeds). Use seeds={MIN_SEEDS} or more before drawing conclusions."
+    )
 
 
 def build_report(
@@ -129,7 +149,7 @@ def write_report(
     plot_curves(
         runs_by_arm,
         paths["plot"],
-        title=f"{task}: transfer vs scratch",
+        title=f"{task}: fine-tuned from a checkpoint vs trained from scratch",
         threshold=threshold,
         reps=bootstrap.get("reps", 2000),
         seed=bootstrap.get("seed", 0),
@@ -276,8 +296,9 @@ def _sections(
         ("p", "Each run's config.yaml and run.json are copied under configs/; see reproduce.json.")
     )
 
+    warning = few_seeds_warning(metrics)
     return [
-        ("Summary", [("p", summary)]),
+        ("Summary", [*([("warning", warning)] if warning else []), ("p", summary)]),
         ("Metrics", [("table", (header, rows, True)), ("list", definitions)]),
         ("Curves", [("image", "IQM evaluation return per arm with 95% CI band")]),
         (
@@ -321,6 +342,8 @@ def render_markdown(
         for kind, content in blocks:
             if kind == "p":
                 out += [content, ""]
+            elif kind == "warning":
+                out += [f"> **Warning:** {content}", ""]
             elif kind == "code":
                 out += ["```", content, "```", ""]
             elif kind == "list":
@@ -355,6 +378,8 @@ def render_html(
         for kind, content in blocks:
             if kind == "p":
                 out.append(f"<p>{esc(content)}</p>")
+            elif kind == "warning":
+                out.append(f'<p class="warning"><strong>Warning:</strong> {esc(content)}</p>')
             elif kind == "code":
                 out.append(f"<pre><code>{esc(content)}</code></pre>")
             elif kind == "list":

@@ -21,6 +21,11 @@ SCRATCH_COLOR = "#555555"  # the baseline in neutral grey, so the transferred ar
 ARM_COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b"]
 
 
+def arm_label(arm: str) -> str:
+    """An arm in words: 'from scratch', or 'fine-tuned from NAME@vN'."""
+    return "trained from scratch" if arm == SCRATCH else f"fine-tuned from {arm}"
+
+
 def plot_curves(
     runs_by_arm: dict[str, list[Run]],
     path: Path,
@@ -41,7 +46,7 @@ def plot_curves(
     for arm, curve in curves.items():
         color = SCRATCH_COLOR if arm == SCRATCH else next(others, None)
         center, low, high = iqm_band(curve, reps=reps, seed=seed)
-        label = f"{arm} (n={curve.shape[0]})"
+        label = arm_label(arm) + f" (n={curve.shape[0]} seeds)"
         (line,) = axes.plot(grid, center, color=color, linewidth=2, label=label)
         axes.fill_between(grid, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
     if threshold is not None:

@@ -12,9 +12,15 @@ without training; it computes the very same numbers, since both paths call `buil
 
 from __future__ import annotations
 
+import contextlib
+import io
+import json
 import os
 import shlex
+import sys
+from collections.abc import Iterator
 from pathlib import Path
+from typing import TextIO
 
 from hydra._internal.hydra import Hydra
 from hydra._internal.utils import create_config_search_path
@@ -25,7 +31,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from skilltransfer.config import CONF_DIR, load_config, save_config, task_defaults_overrides
 from skilltransfer.errors import UserError
-from skilltransfer.report import build_report
+from skilltransfer.report import build_report, few_seeds_warning, find_runs, group_by_arm
 from skilltransfer.workflows.finetune import prepare
 from skilltransfer.workflows.train import split_from, train
 
@@ -34,16 +40,58 @@ OWN_KEYS = ("seeds", "jobs", "threshold", "report.", "hydra.run.")
 
 
 def run_job(cfg: DictConfig) -> str:
-    """One run of the sweep (called by Hydra's launcher, possibly in another process)."""
+    """One run of the sweep (called by Hydra's launcher, possibly in another process).
+
+    Its log lines carry the arm and seed, since parallel runs share one terminal; its
+    checkpoint is named after both (`<task>-scratch-seed0`, `<task>-from-<source>-seed1`),
+    so that versions count repetitions of one (arm, seed), not the order runs finished in.
+    """
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     save_config(cfg, run_dir)
-    if cfg.arm == "scratch":
-        name = cfg.name or f"{cfg.task}-scratch"
-        return train(cfg, run_dir, name=name, arm="scratch").ref
-    init = prepare(cfg.arm, cfg, overrides=[])
-    source = init.reference
-    name = cfg.name or f"{cfg.task}-from-{init.checkpoint.name}"
-    return train(cfg, run_dir, name=name, arm=source, init=init, parent=source).ref
+    label = "scratch" if cfg.arm == "scratch" else f"from {cfg.arm}"
+    with prefixed_stderr(f"[{label} seed {cfg.seed}] "):
+        if cfg.arm == "scratch":
+            name = cfg.name or f"{cfg.task}-scratch-seed{cfg.seed}"
+            return train(cfg, run_dir, name=name, arm="scratch").ref
+        init = prepare(cfg.arm, cfg, overrides=[])
+        source = init.reference
+        name = cfg.name or f"{cfg.task}-from-{init.checkpoint.name}-seed{cfg.seed}"
+        return train(cfg, run_dir, name=name, arm=source, init=init, parent=source).ref
+
+
+class _PrefixedLines(io.TextIOBase):
+    """A text stream that starts every line with `prefix` and passes it on to `stream`."""
+
+    def __init__(self, stream: TextIO, prefix: str) -> None:
+        self.stream, self.prefix, self.at_line_start = stream, prefix, True
+
+    def write(self, text: str) -> int:
+        out = []
+        for piece in text.splitlines(keepends=True):
+            if self.at_line_start:
+                out.append(self.prefix)
+            out.append(piece)
+            self.at_line_start = piece.endswith("\n")
+        self.stream.write("".join(out))
+        return len(text)
+
+    def flush(self) -> None:
+        self.stream.flush()
+
+    def isatty(self) -> bool:
+        return False  # parallel runs' progress bars would overwrite each other: plain lines
+
+
+@contextlib.contextmanager
+def prefixed_stderr(prefix: str) -> Iterator[None]:
+    """Within the block, every line written to sys.stderr starts with `prefix`."""
+    original = sys.stderr
+    sys.stderr = _PrefixedLines(original, prefix)
+    try:
+        yield
+    finally:
+        sys.stderr.flush()
+        sys.stderr = original
 
 
 def main(argv: list[str]) -> int:
@@ -91,7 +139,14 @@ def main(argv: list[str]) -> int:
         seed=cfg.report.seed,
     )
     print(f"report: {paths['markdown']} (also {paths['html'].name}, {paths['metrics'].name})")
+    _warn_few_seeds(paths)
     return 0
+
+
+def _warn_few_seeds(paths: dict[str, Path]) -> None:
+    warning = few_seeds_warning(json.loads(paths["metrics"].read_text()))
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
 
 
 def multirun(overrides: list[str]) -> list:
@@ -123,10 +178,30 @@ def rebuild(argv: list[str]) -> int:
     unknown = set(values) - {"threshold", "hydra", "out"}
     if unknown or any("=" not in o for o in options):
         raise UserError(f"with --runs only threshold=X and out=DIR apply; got {options}")
+    _check_compare_runs(dirs)
     if values.get("out"):
         out = Path(values.out)
     else:  # in place: the compare folder that holds runs/
         out = dirs[0].parent if dirs[0].name == "runs" else dirs[0]
     paths = build_report(dirs, out, threshold=values.get("threshold"))
     print(f"report: {paths['markdown']}")
+    _warn_few_seeds(paths)
     return 0
+
+
+def _check_compare_runs(dirs: list[Path]) -> None:
+    """Refuse, before anything is written, folders that hold no compare-transfer sweep: runs
+    that a compare job did not write (their config has no `arm`), or no transferred arm."""
+    runs = find_runs(dirs)
+    foreign = [run for run in runs if "arm" not in run.config]
+    if foreign:
+        raise UserError(
+            f"{foreign[0].path} is not a compare-transfer run (no arm in its config: a "
+            "pretrain or finetune run?); --runs takes a compare-transfer folder or its runs/"
+        )
+    arms = group_by_arm(runs)
+    if len(arms) < 2:
+        raise UserError(
+            f"only the {', '.join(arms)} arm under {', '.join(map(str, dirs))}; a transfer "
+            "report needs scratch and at least one transferred arm"
+        )
