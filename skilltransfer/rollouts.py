@@ -893,12 +893,14 @@ def replay_video(
     fps: float | None = None,
     *,
     env_factory: Callable[[], dm_env.Environment] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Path:
     """Re-render logged states (set_state + forward + render) into an H.264 mp4.
 
     All episodes in order unless `episode` is given; `fps` defaults to real time (one frame per
-    control timestep). Needs the imageio-ffmpeg package (it ships an ffmpeg binary) and an
-    offscreen GL backend (MUJOCO_GL=egl or osmesa).
+    control timestep). `progress(frames_done, frames_total)` is called after every frame. Needs
+    the imageio-ffmpeg package (it ships an ffmpeg binary) and an offscreen GL backend
+    (MUJOCO_GL=egl or osmesa).
     """
     if width % 2 or height % 2:
         raise UserError(f"video width and height must be even (H.264), got {width}x{height}")
@@ -921,6 +923,7 @@ def replay_video(
         str(out_mp4), (width, height), fps=fps, macro_block_size=2, ffmpeg_log_level="error"
     )
     writer.send(None)  # start ffmpeg
+    total, done = sum(len(item.physics) for item in episodes), 0
     try:
         for item in episodes:
             for message in item.physics:
@@ -933,6 +936,9 @@ def replay_video(
                         "or osmesa"
                     ) from error
                 writer.send(np.ascontiguousarray(frame))
+                done += 1
+                if progress is not None:
+                    progress(done, total)
     finally:
         writer.close()
     return out_mp4

@@ -418,7 +418,20 @@ def test_lineage_follows_parents_and_stops_at_a_removed_one(registry, capsys):
 
     code, out, _ = run_cli(capsys, "--registry", str(registry.root), "lineage", "ft2")
     assert code == 0
-    assert out.splitlines()[0].startswith("ft2@v1") and "└─ ft@v1" in out and "base@v1" in out
+    assert out.splitlines()[1].startswith("ft2@v1") and "└─ ft@v1" in out and "base@v1" in out
+    assert "no checkpoint in the registry was trained from ft2@v1" in out
+    # and downwards: the children and grandchildren of base
+    out = run_cli(capsys, "--registry", str(registry.root), "lineage", "base")[1]
+    below = out.split("trained from base@v1")[1].splitlines()[1:]
+    assert below[0] == "base@v1" and below[1].startswith("└─ ft@v1")
+    assert below[2].startswith("   └─ ft2@v1")
+    entries = json.loads(
+        run_cli(capsys, "--registry", str(registry.root), "lineage", "ft", "--json")[1]
+    )
+    assert [(e["ref"], e["children"]) for e in entries] == [
+        ("ft@v1", ["ft2@v1"]),
+        ("base@v1", ["ft@v1"]),
+    ]
 
     code, _, err = run_cli(capsys, "--registry", str(registry.root), "rm", "base")
     assert code == 0 and "ft@v1 names base@v1 as parent" in err
@@ -487,7 +500,8 @@ def test_resume_restores_optimiser_state_and_step_count(registry):
 
 
 def test_cli_list_and_show(registry, capsys):
-    save_simple(registry, "walker", 1.0, env_steps=12345)
+    evals = [{"env_steps": 0, "return_mean": -50.0}, {"env_steps": 12345, "return_mean": 12.5}]
+    save_simple(registry, "walker", 1.0, env_steps=12345, eval_returns=evals)
     save_simple(registry, "walker-ft", 1.0, parent="walker@v1", task="multigoal_single")
     root = str(registry.root)
 
@@ -501,14 +515,18 @@ def test_cli_list_and_show(registry, capsys):
         "PARENT",
         "ENV",
         "STEPS",
+        "LAST",
+        "EVAL",
+        "RETURN",
         "CREATED",
         "(UTC)",
     ]
-    assert lines[1].split()[:5] == ["walker", "v1", "multigoal", "-", "12345"]
-    assert lines[2].split()[:4] == ["walker-ft", "v1", "multigoal_single", "walker@v1"]
+    assert lines[1].split()[:6] == ["walker", "v1", "multigoal", "-", "12345", "12.5"]
+    assert lines[2].split()[:6] == ["walker-ft", "v1", "multigoal_single", "walker@v1", "-", "-"]
 
     entries = json.loads(run_cli(capsys, "list", "--json", f"registry={root}")[1])
     assert [e["ref"] for e in entries] == ["walker@v1", "walker-ft@v1"]
+    assert [e["last_eval_return"] for e in entries] == [12.5, None]
     for entry in entries:
         assert {"name", "version", "task", "parent", "created", "path"} <= set(entry)
         assert Path(entry["path"]).is_dir()

@@ -259,6 +259,7 @@ def test_a_directory_whose_last_file_is_cut_reads_the_others(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "note: rollout_eval_000003.mcap: file cut off" in out
     assert out.count("/rollout/step") == 3  # nothing of episode 3 survived the cut
+    assert "episodes:   1 complete episode, logged during evaluation (episode number 0)" in out
     assert summaries[3]["task"] == "multigoal"  # the metadata record precedes the data
 
 
@@ -401,8 +402,10 @@ RENDER_SCRIPT = textwrap.dedent(
     except ImportError:
         result["video"] = None
     else:
+        calls = []
         video = replay_video(path, directory + "/replay.mp4", camera="side", width=64,
-                             height=48, env_factory=make)
+                             height=48, env_factory=make, progress=lambda *c: calls.append(c))
+        result["progress"] = calls
         result["video"] = str(video)
         result["frames"] = imageio_ffmpeg.count_frames_and_secs(str(video))[0]
         # The command line, which builds make_env("cheetah_run", 0) from the file's metadata.
@@ -448,6 +451,7 @@ def test_rendered_camera_frames_and_replayed_video(tmp_path):
     if result["video"] is None:
         pytest.skip("imageio-ffmpeg is not installed: replay_video not checked")
     assert Path(result["video"]).read_bytes()[4:8] == b"ftyp"  # an MP4 container
+    assert result["progress"] == [[done, 6] for done in range(1, 7)]  # one call per frame
     assert result["frames"] == 6
     assert result["cli"] == [0, 6]
 

@@ -3,7 +3,7 @@
     skilltransfer checkpoints list [--json]
     skilltransfer checkpoints show REF [--json]
     skilltransfer checkpoints rm REF
-    skilltransfer checkpoints lineage REF [--json]
+    skilltransfer checkpoints lineage REF [--json]   parents, then children
     skilltransfer checkpoints verify [REF]
 
 REF is NAME (its latest version), NAME@vN, NAME@latest or a checkpoint folder's path. Every
@@ -72,7 +72,9 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_argument("--json", action="store_true", help="print the metadata as JSON")
     sub = command("rm", "remove a checkpoint (its version number is never reused)", _rm)
     sub.add_argument("ref", metavar="REF", help=ref_help)
-    sub = command("lineage", "show a checkpoint's chain of parents", _lineage)
+    sub = command(
+        "lineage", "show a checkpoint's parents and the checkpoints trained from it", _lineage
+    )
     sub.add_argument("ref", metavar="REF", help=ref_help)
     sub.add_argument("--json", action="store_true", help="print a JSON array, child first")
     sub = command("verify", "re-hash checkpoints' files; exit 1 on any mismatch", _verify)
@@ -102,7 +104,7 @@ def _list(registry: Registry, args: argparse.Namespace) -> int:
     if not checkpoints:
         print(f"no checkpoints in {registry.root}")
         return 0
-    header = ("NAME", "VERSION", "TASK", "PARENT", "ENV STEPS", "CREATED (UTC)")
+    header = ("NAME", "VERSION", "TASK", "PARENT", "ENV STEPS", "LAST EVAL RETURN", "CREATED (UTC)")
     rows = [
         (
             c.name,
@@ -110,6 +112,7 @@ def _list(registry: Registry, args: argparse.Namespace) -> int:
             _text(c.metadata.get("task")),
             _text(c.metadata.get("parent")),
             _text(c.metadata.get("env_steps")),
+            _return_text(last_eval_return(c)),
             _when(c.metadata.get("created")),
         )
         for c in checkpoints
@@ -163,20 +166,61 @@ def _lineage(registry: Registry, args: argparse.Namespace) -> int:
             cut = "cycle: already listed above"
         except UserError:
             pass
+    children = _children_by_parent(registry)
     if args.json:
-        entries: list[dict[str, Any]] = [_summary(c) for c in chain]
+        entries: list[dict[str, Any]] = [
+            {**_summary(c), "children": [k.ref for k in children.get(c.ref, [])]} for c in chain
+        ]
         if missing:
             entries.append({"ref": missing, "problem": cut})
         print(json.dumps(entries, indent=2))
         return 0
+    print(f"{chain[0].ref} and the checkpoints it comes from (each line's parent below it):")
     for depth, checkpoint in enumerate(chain):
-        task = checkpoint.metadata.get("task")
-        detail = f"task {task}, " if task else ""
-        detail += f"created {_when(checkpoint.metadata.get('created'))}"
-        print(f"{_branch(depth)}{checkpoint.ref}  ({detail})")
+        print(f"{_branch(depth)}{checkpoint.ref}  ({_lineage_detail(checkpoint)})")
     if missing:
         print(f"{_branch(len(chain))}{missing}  ({cut})")
+    below = _descendants(chain[0], children, seen={chain[0].ref})
+    if below:
+        print(f"\ntrained from {chain[0].ref} (its children, indented under their parent):")
+        print(chain[0].ref)
+        for depth, checkpoint in below:
+            print(f"{_branch(depth)}{checkpoint.ref}  ({_lineage_detail(checkpoint)})")
+    else:
+        print(f"\nno checkpoint in the registry was trained from {chain[0].ref}")
     return 0
+
+
+def _lineage_detail(checkpoint: Checkpoint) -> str:
+    task = checkpoint.metadata.get("task")
+    detail = f"task {task}, " if task else ""
+    value = last_eval_return(checkpoint)
+    detail += f"last eval return {_return_text(value)}, " if value is not None else ""
+    return detail + f"created {_when(checkpoint.metadata.get('created'))}"
+
+
+def _children_by_parent(registry: Registry) -> dict[str, list[Checkpoint]]:
+    """Every registry checkpoint under the reference its metadata names as parent."""
+    children: dict[str, list[Checkpoint]] = {}
+    for checkpoint in registry.list():
+        parent = checkpoint.metadata.get("parent")
+        if parent:
+            children.setdefault(str(parent), []).append(checkpoint)
+    return children
+
+
+def _descendants(
+    root: Checkpoint, children: dict[str, list[Checkpoint]], seen: set[str], depth: int = 1
+) -> list[tuple[int, Checkpoint]]:
+    """Children, grandchildren, ... of `root`, depth first, each with its depth below it."""
+    out: list[tuple[int, Checkpoint]] = []
+    for child in children.get(root.ref, []):
+        if child.ref in seen:  # a hand-edited cycle
+            continue
+        seen.add(child.ref)
+        out.append((depth, child))
+        out += _descendants(child, children, seen, depth + 1)
+    return out
 
 
 def _verify(registry: Registry, args: argparse.Namespace) -> int:
@@ -202,7 +246,19 @@ def _summary(checkpoint: Checkpoint) -> dict[str, Any]:
     entry = {key: checkpoint.metadata.get(key) for key in SUMMARY_KEYS}
     entry.update(name=checkpoint.name, version=checkpoint.version, ref=checkpoint.ref)
     entry["path"] = str(checkpoint.path)
+    entry["last_eval_return"] = last_eval_return(checkpoint)
     return entry
+
+
+def last_eval_return(checkpoint: Checkpoint) -> float | None:
+    """Mean return of the checkpoint's last evaluation during training (None: none recorded)."""
+    evals = checkpoint.metadata.get("eval_returns") or []
+    value = evals[-1].get("return_mean") if evals and isinstance(evals[-1], dict) else None
+    return float(value) if isinstance(value, int | float) else None
+
+
+def _return_text(value: float | None) -> str:
+    return "-" if value is None else f"{value:.4g}"
 
 
 def _print_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from skilltransfer import rollouts
 
@@ -52,24 +53,34 @@ def _short(values: list, fmt: str = "{}", limit: int = 8) -> str:
     return ", ".join(shown) if shown else "none"
 
 
+TAG_WORDS = {"eval": "evaluation", "train": "training"}
+
+
+def _plural(count: int, word: str) -> str:
+    return f"{count} {word}{'' if count == 1 else 's'}"
+
+
 def _print_info(summary: dict) -> None:
     print(summary["path"])
     episodes, returns = summary["episodes"], summary["returns"]
-    tags = sorted(set(summary["tags"]))
-    print(f"  task:      {summary['task'] or 'unknown'}")
+    tags = sorted({TAG_WORDS.get(tag, tag) for tag in summary["tags"]})
+    print(f"  task:       {summary['task'] or 'unknown (not recorded in the file)'}")
+    during = f", logged during {' and '.join(tags)}" if tags else ""
+    numbers = f" (episode number{'s' if len(episodes) != 1 else ''} {_short(episodes)})"
     print(
-        f"  episodes:  {len(episodes)} complete ({', '.join(tags) or 'no tag'}): {_short(episodes)}"
+        f"  episodes:   {_plural(len(episodes), 'complete episode')}{during}"
+        f"{numbers if episodes else ''}"
     )
     if summary["incomplete_episodes"]:
-        print(f"  incomplete: {_short(summary['incomplete_episodes'])}")
+        cut = summary["incomplete_episodes"]
+        print(f"  cut off:    {_plural(len(cut), 'episode')} without an end ({_short(cut)})")
     if returns:
         mean = sum(returns) / len(returns)
-        print(f"  returns:   {_short(returns, '{:.4g}')} (mean {mean:.4g})")
-        print(f"  lengths:   {_short(summary['lengths'])}")
-    print(f"  duration:  {summary['duration']:.3f} s of log time")
-    print("  topics:")
-    for topic, count in summary["topics"].items():
-        print(f"    {topic:<24} {count} messages")
+        print(f"  returns:    {_short(returns, '{:.4g}')} (mean {mean:.4g})")
+        print(f"  lengths:    {_short(summary['lengths'])} steps")
+    print(f"  time span:  {summary['duration']:.3f} s (steps are stamped at the control rate)")
+    messages = ", ".join(f"{count} on {topic}" for topic, count in summary["topics"].items())
+    print(f"  messages:   {messages or 'none'}")
     for note in summary["notes"]:
         print(f"  note: {note}")
 
@@ -104,14 +115,24 @@ def main(argv: list[str]) -> int:
         return 0 if result["ok"] else 1
 
     camera: int | str = int(args.camera) if args.camera.lstrip("-").isdigit() else args.camera
-    out = rollouts.replay_video(
-        args.path,
-        args.video,
-        episode=args.episode,
-        camera=camera,
-        width=args.width,
-        height=args.height,
-        fps=args.fps,
-    )
+    from tqdm import tqdm
+
+    # Rendering takes about as long as the episodes did: show frames done and time left.
+    with tqdm(desc="rendering", unit="frame", file=sys.stderr, dynamic_ncols=True) as bar:
+
+        def progress(done: int, total: int) -> None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+        out = rollouts.replay_video(
+            args.path,
+            args.video,
+            episode=args.episode,
+            camera=camera,
+            width=args.width,
+            height=args.height,
+            fps=args.fps,
+            progress=progress,
+        )
     print(f"wrote {out}")
     return 0
