@@ -2,7 +2,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow demo lint format bench clean
+.PHONY: install test test-slow demo lint format bench clean tasks-table
 
 install: $(STAMP)
 
@@ -42,6 +42,10 @@ format: install
 bench: install
 	$(PY) -m pip install -q -c constraints.txt -e '.[dev,bench]'
 	$(PY) benchmarks/run.py $(BENCH_ARGS)
+
+# `skilltransfer tasks` reads this table instead of building ~60 environments (tests check it).
+tasks-table: install
+	$(PY) -m skilltransfer.commands.tasks --write-table
 
 clean:
 	rm -rf $(VENV) runs outputs

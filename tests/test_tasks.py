@@ -8,6 +8,8 @@ each test checks the formula its task's docstring states.
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import mujoco
 import numpy as np
@@ -282,11 +284,32 @@ def test_listing_json_has_the_documented_fields(capsys):
 
 def test_listing_table_and_family_filter(capsys):
     assert tasks_command.main(["--family", "cheetah"]) == 0
-    lines = capsys.readouterr().out.splitlines()
+    table, note = capsys.readouterr().out.split("\n\n")
+    assert note.startswith("family: ")
+    lines = table.splitlines()
     assert lines[0].split()[:5] == ["name", "family", "obs", "act", "steps"]
     names = [line.split()[0] for line in lines[1:]]
     assert names == ["cheetah_run", "cheetah_run_any", "cheetah_run_backward"]
     assert all(line.split()[1:5] == ["cheetah", "17", "6", "1000"] for line in lines[1:])
+
+
+def test_listing_table_is_the_live_catalog():
+    """The recorded rows are what building every task gives now (else `make tasks-table`)."""
+    table = json.loads(tasks_command.TABLE.read_text())
+    assert table["built_from"] == tasks_command.built_from(), "run `make tasks-table`"
+    assert table["rows"] == tasks_command.live_rows(), "run `make tasks-table`"
+
+
+def test_listing_is_fast_and_explains_families():
+    """No environment is built and dm_control is never imported for the listing."""
+    script = (
+        "import sys; from skilltransfer.cli import main; code = main(['tasks']); "
+        "assert code == 0 and 'dm_control' not in sys.modules and 'torch' not in sys.modules"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "family: tasks with identical observation and action specs" in done.stdout
+    assert "quadruped_walk is in quadruped_move" in done.stdout
 
 
 def test_listing_unknown_names_suggest_close_ones():

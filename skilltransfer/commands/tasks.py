@@ -8,30 +8,40 @@
                                              (null: no time limit) and description
 
 Sizes are read from each environment as `make_env` builds it (the agent's view: flattened
-observation, normalised action), so the listing cannot drift from what training sees. Building
-every task takes a few seconds; nothing is cached.
+observation, normalised action). Building every task takes ~9 s, so the listing comes from
+`tasks_table.json`, which holds exactly those rows together with what they were built from
+(dm_control and MuJoCo versions, a hash of the catalog's sources); when any of that differs
+here, the rows are built live instead. tests/test_tasks.py checks the table against a live
+build; `make tasks-table` rewrites it.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import os
+from importlib import metadata
+from pathlib import Path
 
-from skilltransfer.envs import (
-    ObservationFlattener,
-    catalog,
-    episode_steps,
-    make_env,
-    task_info,
-)
 from skilltransfer.errors import suggest
+
+TABLE = Path(__file__).with_name("tasks_table.json")
+FAMILY_NOTE = (
+    "family: tasks with identical observation and action specs, so a checkpoint trained on one "
+    "can be fine-tuned or evaluated on any other. A suite task's family is its domain unless its "
+    "specs differ (quadruped_walk is in quadruped_move: the custom quadruped tasks of family "
+    "quadruped also observe the torso's world position)."
+)
 
 COLUMNS = ("name", "family", "observation_dim", "action_dim", "episode_steps", "description")
 HEADERS = ("name", "family", "obs", "act", "steps", "description")
 
 
 def describe(task: str) -> dict:
-    """One listing row for `task`: the keys of COLUMNS."""
+    """One listing row for `task`, built live: the keys of COLUMNS."""
+    from skilltransfer.envs import ObservationFlattener, episode_steps, make_env, task_info
+
     info = task_info(task)
     env = make_env(task, seed=0)
     row = {
@@ -46,6 +56,43 @@ def describe(task: str) -> dict:
     if close is not None:
         close()
     return row
+
+
+def built_from() -> dict:
+    """What the rows depend on: package versions and the catalog's source files."""
+    root = Path(__file__).resolve().parents[2]
+    sources = [root / "skilltransfer" / "envs.py", *sorted((root / "tasks").glob("*.py"))]
+    digest = hashlib.sha256()
+    for path in sources:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    versions = {name: metadata.version(name) for name in ("dm-control", "mujoco")}
+    return {**versions, "sources_sha256": digest.hexdigest()}
+
+
+def live_rows() -> list[dict]:
+    from skilltransfer.envs import catalog
+
+    return [describe(name) for name in catalog()]
+
+
+def all_rows() -> list[dict]:
+    """Every task's row, in catalog order: the recorded table when it is current, else live."""
+    try:
+        table = json.loads(TABLE.read_text())
+    except (OSError, ValueError):
+        table = None
+    if isinstance(table, dict) and table.get("built_from") == built_from():
+        return table["rows"]
+    return live_rows()
+
+
+def write_table(path: Path = TABLE) -> Path:
+    """Build every task and record the rows with what they were built from (atomic write)."""
+    data = {"built_from": built_from(), "rows": live_rows()}
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    os.replace(tmp, path)
+    return path
 
 
 def format_table(rows: list[dict]) -> str:
@@ -65,16 +112,17 @@ def format_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def select(names: list[str], family: str | None) -> list[str]:
-    """Catalog names to list, in catalog order; unknown names or families raise UserError."""
-    entries = catalog()
+def select(rows: list[dict], names: list[str], family: str | None) -> list[dict]:
+    """The rows to list, in catalog order; unknown names or families raise UserError."""
+    by_name = {row["name"]: row for row in rows}
     for name in names:
-        task_info(name)  # raises "unknown task ...; did you mean ..."
-    families = {info.family for info in entries.values()}
+        if name not in by_name:
+            raise suggest(name, by_name, "task")
+    families = {row["family"] for row in rows}
     if family is not None and family not in families:
         raise suggest(family, families, "family")
-    chosen = names or list(entries)
-    return [name for name in chosen if family is None or entries[name].family == family]
+    chosen = [by_name[name] for name in names] if names else rows
+    return [row for row in chosen if family is None or row["family"] == family]
 
 
 def main(argv: list[str]) -> int:
@@ -84,8 +132,20 @@ def main(argv: list[str]) -> int:
     parser.add_argument("names", nargs="*", metavar="TASK", help="only these tasks")
     parser.add_argument("--family", help="only the tasks of this family")
     parser.add_argument("--json", action="store_true", help="print a JSON array instead")
+    parser.add_argument("--write-table", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.write_table:  # `make tasks-table`, after a change to the catalog or its packages
+        print(f"wrote {write_table()}")
+        return 0
 
-    rows = [describe(name) for name in select(args.names, args.family)]
-    print(json.dumps(rows, indent=2) if args.json else format_table(rows))
+    rows = select(all_rows(), args.names, args.family)
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        print(format_table(rows))
+        print(f"\n{FAMILY_NOTE}")
     return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(__import__("sys").argv[1:]))
