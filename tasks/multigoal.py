@@ -101,31 +101,76 @@ class MultiGoal(dm_env.Environment):
         return {"position": self._position.copy()}
 
 
-def plot_trajectories(paths: Sequence[np.ndarray], out_path, title: str = "") -> None:
+def plot_trajectories(
+    paths: Sequence[np.ndarray],
+    out_path,
+    title: str = "",
+    paying_goals: Sequence[tuple[float, float]] = ALL_GOALS,
+    goal_counts: Sequence[int] | None = None,
+) -> None:
     """The paper's figure: trajectories (each (T, 2)) over the contours of the cost.
 
     Contours show min_g ||s - g||^2, the position part of the cost; goals are marked with
-    their reach radius.
+    their reach radius (dashed where they pay, dotted where they do not) and, given
+    `goal_counts` (one per paying goal, in order), the number of episodes that ended there.
+    A legend and a caption under the axes say what each mark is.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     grid = np.linspace(-7, 7, 201)
     xx, yy = np.meshgrid(grid, grid)
     points = np.stack([xx, yy], axis=-1)[..., None, :]
     cost = np.min(np.sum((points - np.asarray(ALL_GOALS)) ** 2, axis=-1), axis=-1)
-    fig, ax = plt.subplots(figsize=(5, 5), dpi=120)
+    fig, ax = plt.subplots(figsize=(5.6, 5.6), dpi=120)
     contours = ax.contour(xx, yy, cost, levels=12, cmap="viridis", linewidths=0.8)
     ax.clabel(contours, inline=True, fontsize=6, fmt="%.0f")
     for path in paths:
         path = np.asarray(path)
         ax.plot(path[:, 0], path[:, 1], color="tab:red", linewidth=0.8, alpha=0.7)
+    paying = [tuple(map(float, g)) for g in paying_goals]
+    counts = dict(zip(paying, goal_counts)) if goal_counts is not None else {}
     for goal in ALL_GOALS:
-        ax.add_patch(plt.Circle(goal, 1.0, fill=False, color="black", linestyle="--"))
+        pays = tuple(goal) in paying
+        style = "--" if pays else ":"
+        ax.add_patch(plt.Circle(goal, 1.0, fill=False, color="black", linestyle=style))
+        if tuple(goal) in counts:
+            label = f"{counts[tuple(goal)]} of {len(paths)} ended here"
+        else:
+            label = "" if pays else "pays nothing"
+        if label:
+            below = goal[1] <= 0  # outside the circle, toward the nearer edge of the plot
+            ax.text(
+                goal[0],
+                goal[1] + (-1.2 if below else 1.2),
+                label,
+                ha="center",
+                va="top" if below else "bottom",
+                fontsize=8,
+                bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.8},
+            )
     ax.plot(0, 0, "k+", markersize=10)
-    ax.set(xlim=(-7, 7), ylim=(-7, 7), aspect="equal", xlabel="x", ylabel="y", title=title)
-    fig.tight_layout()
-    fig.savefig(out_path)
+    ax.set(xlim=(-7, 7), ylim=(-7, 7), aspect="equal", xlabel="x", ylabel="y")
+    ax.set_title(title, fontsize=9)
+    handles = [
+        Line2D([], [], color="tab:red", linewidth=1, label="one episode's path"),
+        Line2D([], [], color="black", linestyle="--", label="paying goal (radius 1)"),
+        Line2D([], [], color="black", marker="+", linestyle="", markersize=8, label="start"),
+        Line2D([], [], color=plt.get_cmap("viridis")(0.5), label="distance cost contours"),
+    ]
+    if len(paying) < len(ALL_GOALS):
+        handles.insert(
+            2, Line2D([], [], color="black", linestyle=":", label="goal that pays nothing")
+        )
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3,
+              fontsize=7, frameon=False)  # fmt: skip
+    caption = (
+        "Label at each goal: episodes that ended there (an episode ends on entering a paying\n"
+        "goal; the others run out of time). Contours: min over the four goals of ||s - g||^2."
+    )
+    ax.text(0.5, -0.24, caption, transform=ax.transAxes, ha="center", va="top", fontsize=7)
+    fig.savefig(out_path, bbox_inches="tight")
     plt.close(fig)

@@ -49,7 +49,7 @@ def test_pretrain_then_evaluate(workdir, capsys):
     assert (run / "config.yaml").read_text().count("task: multigoal") == 1
     assert json.loads((run / "run.json").read_text())["checkpoint"] == "tiny@v1"
     evals = (run / "eval.csv").read_text().splitlines()
-    assert evals[0] == "env_steps,return_mean,return_std,episodes"
+    assert evals[0].startswith("env_steps,return_mean,return_std,episodes,")
     assert [row.split(",")[0] for row in evals[1:]] == ["0", "100", "120"]
     assert (run / "metrics.csv").read_text().splitlines()[0].startswith("env_steps,updates")
     assert (workdir / "checkpoints" / "tiny").is_dir()
@@ -69,6 +69,44 @@ def test_pretrain_then_evaluate(workdir, capsys):
     assert sum(summary["goal_counts"].values()) == summary["at_goal"]
     assert (workdir / "ev" / "trajectories.png").stat().st_size > 10_000
     assert len(list((workdir / "ev" / "rollouts").glob("*.mcap"))) == 3
+    run = json.loads((workdir / "ev" / "run.json").read_text())  # like every run folder
+    assert (run["command"], run["checkpoint"], run["task"]) == ("evaluate", "tiny@v1", "multigoal")
+    assert run["summary"]["returns"] == summary["returns"] and "git" in json.dumps(run)
+    out = capsys.readouterr().out
+    assert out.startswith("tiny@v1 on multigoal (seed 0, stochastic): return ")
+    assert "rollouts, summary.json and run.json in ev" in out
+
+
+def test_evaluate_defaults_to_the_checkpoints_task(workdir, capsys):
+    argv = ["pretrain", "task=multigoal_single", "name=one", "hydra.run.dir=run", *TINY]
+    assert main(argv) == 0
+    capsys.readouterr()
+    assert main(["evaluate", "--from", "one", "episodes=1", "hydra.run.dir=ev", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)  # --json: nothing else on stdout
+    assert summary["task"] == "multigoal_single" and summary["checkpoint"] == "one@v1"
+    # another task of the family still works; one outside it is refused in one line
+    assert (
+        main(["evaluate", "--from", "one", "task=multigoal", "episodes=1", "hydra.run.dir=e2"]) == 0
+    )
+    capsys.readouterr()
+    assert main(["evaluate", "--from", "one", "task=cheetah_run", "hydra.run.dir=e3"]) == 2
+    assert "does not match" in error_line(capsys)
+
+
+def test_json_outputs_are_pure_json(pretrained, capfd):
+    """Every --json prints exactly one JSON document on stdout, whatever else is logged."""
+    commands = [
+        ["tasks", "--json", "multigoal"],
+        ["checkpoints", "list", "--json"],
+        ["checkpoints", "show", "base", "--json"],
+        ["checkpoints", "lineage", "base", "--json"],
+        ["rollouts", "info", "pre/rollouts", "--json"],
+        ["evaluate", "--from", "base", "episodes=1", "hydra.run.dir=ev", "--json"],
+    ]
+    for argv in commands:
+        capfd.readouterr()
+        assert main(argv) == 0, argv
+        json.loads(capfd.readouterr().out)
 
 
 def test_registry_from_environment_variable(workdir, monkeypatch, tmp_path_factory):

@@ -96,7 +96,11 @@ def main(argv: list[str]) -> int:
         "lengths": [r.length for r in results],
     }
     if cfg.task.startswith("multigoal"):
-        summary.update(_multigoal_summary(env, results, run_dir, cfg.figure, checkpoint.ref))
+        summary.update(_multigoal_summary(env, results))
+        if cfg.figure:
+            summary["figure"] = _trajectories_figure(
+                env, results, summary, run_dir, cfg.deterministic
+            )
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     write_json(run_dir / "run.json", {**run_info, "summary": summary})
     if as_json:
@@ -116,17 +120,32 @@ def main(argv: list[str]) -> int:
     return 0
 
 
-def _multigoal_summary(env, results, run_dir, figure: bool, ref: str) -> dict:
-    """Which goal each episode ended at, and the trajectories figure."""
+def _multigoal_summary(env, results) -> dict:
+    """Which paying goal each episode ended at (counts per goal, in the task's order)."""
     task = env.unwrapped
     reached = [task.goal_index(r.observations[-1]) if r.terminal else None for r in results]
     counts = Counter(reached)
     by_goal = {str(tuple(g)): counts.get(i, 0) for i, g in enumerate(task.paying_goals.tolist())}
-    out = {"goal_counts": by_goal, "at_goal": sum(v for v in by_goal.values())}
-    if figure:
-        from tasks.multigoal import plot_trajectories
+    return {"goal_counts": by_goal, "at_goal": sum(v for v in by_goal.values())}
 
-        path = run_dir / "trajectories.png"
-        plot_trajectories([np.stack(r.observations) for r in results], path, title=ref)
-        out["figure"] = str(path)
-    return out
+
+def _trajectories_figure(env, results, summary: dict, run_dir, deterministic: bool) -> str:
+    """The paper's figure, titled with what it shows: task, checkpoint, episodes, outcome."""
+    from tasks.multigoal import plot_trajectories
+
+    kind = "deterministic" if deterministic else "stochastic"
+    episodes = len(results)
+    title = (
+        f"{summary['task']}: {episodes} {kind} episodes of {summary['checkpoint']} "
+        f"(seed {summary['seed']})\n{summary['at_goal']} of {episodes} ended at a goal, "
+        f"mean return {summary['return_mean']:.4g}"
+    )
+    path = run_dir / "trajectories.png"
+    plot_trajectories(
+        [np.stack(r.observations) for r in results],
+        path,
+        title,
+        paying_goals=env.unwrapped.paying_goals.tolist(),
+        goal_counts=list(summary["goal_counts"].values()),
+    )
+    return str(path)
