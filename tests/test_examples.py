@@ -1,6 +1,5 @@
 """examples/ run as a user would run them: from an empty folder, and from a fresh clone."""
 
-import os
 import shutil
 import subprocess
 import sys
@@ -44,10 +43,22 @@ def test_example_runs_from_a_fresh_clone(tmp_path):
         pytest.skip("not a git checkout")
     clone = tmp_path / "clone"
     subprocess.run(["git", "clone", "-q", str(REPO), str(clone)], check=True, timeout=120)
-    env = {**os.environ, "PYTHONPATH": str(clone)}
+    # A bare interpreter that sees the clone and this environment's dependencies, but not the
+    # editable install of this tree (its finder lives in a .pth that a plain path does not run).
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    deps = next(p for p in map(Path, sys.path) if p.name == "site-packages" and p.is_dir())
+    site = next((venv / "lib").glob("python*/site-packages"))
+    (site / "clone.pth").write_text(f"{clone}\n{deps}\n")
+    python = str(venv / "bin" / "python")
     where = subprocess.run(
-        [sys.executable, "-c", "import skilltransfer; print(skilltransfer.__file__)"],
-        env=env, capture_output=True, text=True, check=True,
+        [python, "-c", "import skilltransfer; print(skilltransfer.__file__)"],
+        cwd=tmp_path, capture_output=True, text=True, check=True,
     ).stdout  # fmt: skip
-    assert where.startswith(str(clone)), where  # the clone's package, not the editable install
-    check_output(run_example(clone / EXAMPLE, tmp_path, env), tmp_path)
+    assert where.startswith(str(clone)), where  # the clone's package, not this tree's
+    done = subprocess.run(
+        [python, EXAMPLE, "--steps", "200", "--workdir", str(tmp_path / "work")],
+        cwd=clone, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    check_output(done.stdout, tmp_path)
