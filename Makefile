@@ -2,7 +2,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow demo lint format bench clean tasks-table
+.PHONY: install test test-slow demo lint format bench clean tasks-table report-screenshot
 
 install: $(STAMP)
 
@@ -46,6 +46,11 @@ bench: install
 # `skilltransfer tasks` reads this table instead of building ~60 environments (tests check it).
 tasks-table: install
 	$(PY) -m skilltransfer.commands.tasks --write-table
+
+# The transfer report as a browser shows it (headless Chromium: apt-get install chromium).
+REPORT ?= $(DEMO)/compare/report.html
+report-screenshot: install
+	$(PY) -m skilltransfer.report.browser $(REPORT) docs/img/demo_report.png
 
 clean:
 	rm -rf $(VENV) runs outputs

@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from skilltransfer.report.metrics import compare
-from skilltransfer.report.plots import plot_curves
+from skilltransfer.report.plots import arm_label, plot_curves
 from skilltransfer.report.runs import CONFIG_FILE, RUN_FILE, SCRATCH, Run, find_runs, group_by_arm
 
 # (key in metrics.json, table label, kind of number, what it is)
@@ -258,7 +258,7 @@ def _sections(
     arms = metrics["arms"]
     bootstrap = metrics["bootstrap"]
     threshold = metrics["threshold"]
-    header = ["Metric", *(f"{arm} (n={len(arms[arm]['seeds'])})" for arm in arms)]
+    header = ["Metric", *(f"{arm_label(arm)} (n={len(arms[arm]['seeds'])})" for arm in arms)]
     rows = [
         [label, *(format_metric(arms[arm].get(key), kind) for arm in arms)]
         for key, label, kind, _ in METRICS
