@@ -19,17 +19,24 @@ test-slow: install
 	$(PY) -m pytest -q -m slow
 
 # The whole workflow on a small default: pretrain a multimodal skill on multigoal, look at it,
-# then measure its transfer to multigoal_single against training from scratch.
+# then measure its transfer to multigoal_single against training from scratch. Everything,
+# checkpoints included, goes under runs/demo: the user's registry (./checkpoints) stays as it was.
 DEMO := runs/demo
+DEMO_REGISTRY := $(DEMO)/checkpoints
 demo: install
-	rm -rf $(DEMO)  # a fresh demo each time; checkpoints stay in the registry (checkpoints/)
-	$(VENV)/bin/skilltransfer pretrain task=multigoal name=demo-multigoal hydra.run.dir=$(DEMO)/pretrain
-	$(VENV)/bin/skilltransfer evaluate --from demo-multigoal task=multigoal episodes=100 \
-		hydra.run.dir=$(DEMO)/evaluate
-	$(VENV)/bin/skilltransfer compare-transfer --from demo-multigoal task=multigoal_single \
-		seeds=3 steps=5000 eval.interval=500 hydra.run.dir=$(DEMO)/compare
-	@echo "figure: $(DEMO)/evaluate/trajectories.png"
-	@echo "report: $(DEMO)/compare/report.html"
+	rm -rf $(DEMO)  # a fresh demo each time
+	@start=$$(date +%s); set -e; \
+	$(VENV)/bin/skilltransfer pretrain task=multigoal name=demo-multigoal registry=$(DEMO_REGISTRY) \
+		hydra.run.dir=$(DEMO)/pretrain; \
+	$(VENV)/bin/skilltransfer evaluate --from demo-multigoal registry=$(DEMO_REGISTRY) episodes=100 \
+		hydra.run.dir=$(DEMO)/evaluate; \
+	$(VENV)/bin/skilltransfer compare-transfer --from demo-multigoal registry=$(DEMO_REGISTRY) \
+		task=multigoal_single seeds=3 steps=5000 eval.interval=500 hydra.run.dir=$(DEMO)/compare; \
+	took=$$(( $$(date +%s) - start )); \
+	echo "figure:      $(DEMO)/evaluate/trajectories.png"; \
+	echo "report:      $(DEMO)/compare/report.html"; \
+	echo "checkpoints: $(DEMO_REGISTRY) (skilltransfer checkpoints list registry=$(DEMO_REGISTRY))"; \
+	echo "make demo took $$((took / 60)) min $$((took % 60)) s (wall clock)"
 
 lint: install
 	$(VENV)/bin/ruff check .
