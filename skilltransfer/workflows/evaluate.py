@@ -101,7 +101,7 @@ def main(argv: list[str]) -> int:
             summary["figure"] = _trajectories_figure(
                 env, results, summary, run_dir, cfg.deterministic
             )
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    write_json(run_dir / "summary.json", summary)
     write_json(run_dir / "run.json", {**run_info, "summary": summary})
     if as_json:
         print(json.dumps(summary))
