@@ -66,6 +66,7 @@ body { font-family: system-ui, sans-serif; max-width: 60rem; margin: 2rem auto; 
        color: #222; line-height: 1.45; }
 table { border-collapse: collapse; margin: 1rem 0; }
 th, td { border: 1px solid #ccc; padding: 0.3rem 0.6rem; text-align: left; vertical-align: top; }
+td { overflow-wrap: anywhere; }  /* long run-folder paths wrap instead of widening the page */
 th { background: #f3f3f3; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 code, pre { background: #f6f6f6; padding: 0.1rem 0.3rem; }
@@ -90,8 +91,8 @@ def few_seeds_warning(metrics: dict[str, Any]) -> str | None:
         f"only {fewest} seed{'s' if fewest != 1 else ''} in the smallest arm (fewer than "
         f"{MIN_SEEDS}): the confidence intervals are unreliable. A bootstrap over so few seeds "
         "has only a handful of distinct resamples, so an interval can look certain when it is "
-        "not (P(improvement) 1.00 [1.00, 1.00] with 2 seeds only says both transferred seeds "
-        f"beat both scratch seeds). Use seeds={MIN_SEEDS} or more before drawing conclusions."
+        "not (P(improvement) 1.00 [1.00, 1.00] then only says that every transferred seed beat "
+        f"every scratch seed). Use seeds={MIN_SEEDS} or more before drawing conclusions."
     )
 
 
