@@ -2,14 +2,15 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow demo lint typecheck check format bench results-learning clean
+.PHONY: install test test-slow demo lint typecheck check format bench results-learning clean \
+	tasks-table report-screenshot
 
 install: $(STAMP)
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -c constraints.txt -e '.[dev]'
+	$(PY) -m pip install -q -c constraints.txt -e '.[dev,gym]'
 	touch $(STAMP)
 
 test: install
@@ -19,17 +20,24 @@ test-slow: install
 	$(PY) -m pytest -q -m slow
 
 # The whole workflow on a small default: pretrain a multimodal skill on multigoal, look at it,
-# then measure its transfer to multigoal_single against training from scratch.
+# then measure its transfer to multigoal_single against training from scratch. Everything,
+# checkpoints included, goes under runs/demo: the user's registry (./checkpoints) stays as it was.
 DEMO := runs/demo
+DEMO_REGISTRY := $(DEMO)/checkpoints
 demo: install
-	rm -rf $(DEMO)  # a fresh demo each time; checkpoints stay in the registry (checkpoints/)
-	$(VENV)/bin/skilltransfer pretrain task=multigoal name=demo-multigoal hydra.run.dir=$(DEMO)/pretrain
-	$(VENV)/bin/skilltransfer evaluate --from demo-multigoal task=multigoal episodes=100 \
-		hydra.run.dir=$(DEMO)/evaluate
-	$(VENV)/bin/skilltransfer compare-transfer --from demo-multigoal task=multigoal_single \
-		seeds=3 steps=5000 eval.interval=500 hydra.run.dir=$(DEMO)/compare
-	@echo "figure: $(DEMO)/evaluate/trajectories.png"
-	@echo "report: $(DEMO)/compare/report.html"
+	rm -rf $(DEMO)  # a fresh demo each time
+	@start=$$(date +%s); set -e; \
+	$(VENV)/bin/skilltransfer pretrain task=multigoal name=demo-multigoal registry=$(DEMO_REGISTRY) \
+		hydra.run.dir=$(DEMO)/pretrain; \
+	$(VENV)/bin/skilltransfer evaluate --from demo-multigoal registry=$(DEMO_REGISTRY) episodes=100 \
+		hydra.run.dir=$(DEMO)/evaluate; \
+	$(VENV)/bin/skilltransfer compare-transfer --from demo-multigoal registry=$(DEMO_REGISTRY) \
+		task=multigoal_single seeds=3 steps=5000 eval.interval=500 hydra.run.dir=$(DEMO)/compare; \
+	took=$$(( $$(date +%s) - start )); \
+	echo "figure:      $(DEMO)/evaluate/trajectories.png"; \
+	echo "report:      $(DEMO)/compare/report.html"; \
+	echo "checkpoints: $(DEMO_REGISTRY) (skilltransfer checkpoints list registry=$(DEMO_REGISTRY))"; \
+	echo "make demo took $$((took / 60)) min $$((took % 60)) s (wall clock)"
 
 lint: install
 	$(VENV)/bin/ruff check .
@@ -53,6 +61,15 @@ bench: install
 # --seeds/--steps/--tasks and extra overrides). Writes docs/results/learning/.
 results-learning: install
 	$(PY) benchmarks/learning.py $(LEARNING_ARGS)
+
+# `skilltransfer tasks` reads this table instead of building ~60 environments (tests check it).
+tasks-table: install
+	$(PY) -m skilltransfer.commands.tasks --write-table
+
+# The transfer report as a browser shows it (headless Chromium: apt-get install chromium).
+REPORT ?= $(DEMO)/compare/report.html
+report-screenshot: install
+	$(PY) -m skilltransfer.report.browser $(REPORT) docs/img/demo_report.png
 
 clean:
 	rm -rf $(VENV) runs outputs

@@ -116,7 +116,7 @@ class EvaluateRollouts:
 
 @dataclass
 class EvaluateConfig:
-    task: str = option("multigoal", "task to evaluate on")
+    task: str = option(MISSING, "task to evaluate on (default: the checkpoint's own task)")
     seed: int = option(0, "environment and policy seed", ge=0)
     episodes: int = option(10, "episodes", ge=1)
     deterministic: bool = option(False, "freeze the noise; stochastic shows every mode")

@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from skilltransfer.report.metrics import compare
-from skilltransfer.report.plots import plot_curves
+from skilltransfer.report.plots import arm_label, plot_curves
 from skilltransfer.report.runs import CONFIG_FILE, RUN_FILE, SCRATCH, Run, find_runs, group_by_arm
 
 # (key in metrics.json, table label, kind of number, what it is)
@@ -66,13 +66,34 @@ body { font-family: system-ui, sans-serif; max-width: 60rem; margin: 2rem auto; 
        color: #222; line-height: 1.45; }
 table { border-collapse: collapse; margin: 1rem 0; }
 th, td { border: 1px solid #ccc; padding: 0.3rem 0.6rem; text-align: left; vertical-align: top; }
+td { overflow-wrap: anywhere; }  /* long run-folder paths wrap instead of widening the page */
 th { background: #f3f3f3; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 code, pre { background: #f6f6f6; padding: 0.1rem 0.3rem; }
 pre { padding: 0.6rem; overflow-x: auto; }
 img { max-width: 100%; }
 .muted { color: #666; }
+.warning { background: #fff4e5; border-left: 4px solid #e68a00; padding: 0.5rem 0.8rem; }
 """
+
+
+# Fewer seeds than this per arm and the report says in words that its intervals are unreliable.
+MIN_SEEDS = 5
+
+
+def few_seeds_warning(metrics: dict[str, Any]) -> str | None:
+    """The warning for a comparison with fewer than MIN_SEEDS seeds in some arm, else None."""
+    counts = [len(entry["seeds"]) for entry in metrics["arms"].values()]
+    fewest = min(counts) if counts else 0
+    if fewest >= MIN_SEEDS:
+        return None
+    return (
+        f"only {fewest} seed{'s' if fewest != 1 else ''} in the smallest arm (fewer than "
+        f"{MIN_SEEDS}): the confidence intervals are unreliable. A bootstrap over so few seeds "
+        "has only a handful of distinct resamples, so an interval can look certain when it is "
+        "not (P(improvement) 1.00 [1.00, 1.00] then only says that every transferred seed beat "
+        f"every scratch seed). Use seeds={MIN_SEEDS} or more before drawing conclusions."
+    )
 
 
 def build_report(
@@ -129,7 +150,7 @@ def write_report(
     plot_curves(
         runs_by_arm,
         paths["plot"],
-        title=f"{task}: transfer vs scratch",
+        title=f"{task}: fine-tuned from a checkpoint vs trained from scratch",
         threshold=threshold,
         reps=bootstrap.get("reps", 2000),
         seed=bootstrap.get("seed", 0),
@@ -238,7 +259,7 @@ def _sections(
     arms = metrics["arms"]
     bootstrap = metrics["bootstrap"]
     threshold = metrics["threshold"]
-    header = ["Metric", *(f"{arm} (n={len(arms[arm]['seeds'])})" for arm in arms)]
+    header = ["Metric", *(f"{arm_label(arm)} (n={len(arms[arm]['seeds'])})" for arm in arms)]
     rows = [
         [label, *(format_metric(arms[arm].get(key), kind) for arm in arms)]
         for key, label, kind, _ in METRICS
@@ -276,8 +297,9 @@ def _sections(
         ("p", "Each run's config.yaml and run.json are copied under configs/; see reproduce.json.")
     )
 
+    warning = few_seeds_warning(metrics)
     return [
-        ("Summary", [("p", summary)]),
+        ("Summary", [*([("warning", warning)] if warning else []), ("p", summary)]),
         ("Metrics", [("table", (header, rows, True)), ("list", definitions)]),
         ("Curves", [("image", "IQM evaluation return per arm with 95% CI band")]),
         (
@@ -321,6 +343,8 @@ def render_markdown(
         for kind, content in blocks:
             if kind == "p":
                 out += [content, ""]
+            elif kind == "warning":
+                out += [f"> **Warning:** {content}", ""]
             elif kind == "code":
                 out += ["```", content, "```", ""]
             elif kind == "list":
@@ -355,6 +379,8 @@ def render_html(
         for kind, content in blocks:
             if kind == "p":
                 out.append(f"<p>{esc(content)}</p>")
+            elif kind == "warning":
+                out.append(f'<p class="warning"><strong>Warning:</strong> {esc(content)}</p>')
             elif kind == "code":
                 out.append(f"<pre><code>{esc(content)}</code></pre>")
             elif kind == "list":

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from skilltransfer.config import load_config, save_config, saved_config
 from skilltransfer.errors import UserError
-from skilltransfer.registry import Registry
+from skilltransfer.registry import Checkpoint, Registry
 from skilltransfer.workflows.train import Initialisation, split_from, train
 
 ALL_PARTS = ("q", "q_target", "sampler", "q_optim", "sampler_optim")
@@ -19,6 +19,13 @@ def main(argv: list[str]) -> int:
     refs, overrides = split_from(argv)
     if refs:
         raise UserError("pretrain takes no --from; to start from a checkpoint: finetune --from REF")
+    run(overrides)
+    return 0
+
+
+def run(overrides: list[str]) -> Checkpoint:
+    """Compose the pretrain config from `key=value` overrides and train: the CLI's and
+    `skilltransfer.pretrain`'s one path."""
     cfg, run_dir = load_config("pretrain", overrides)
     init, name = None, cfg.name or cfg.task
     if cfg.resume:
@@ -32,5 +39,4 @@ def main(argv: list[str]) -> int:
         extra = checkpoint.metadata["agent_extra"]
         init = Initialisation(tensors, extra, ALL_PARTS, checkpoint)
     save_config(cfg, run_dir)
-    train(cfg, run_dir, name=name, init=init, resume=init is not None)
-    return 0
+    return train(cfg, run_dir, name=name, init=init, resume=init is not None)

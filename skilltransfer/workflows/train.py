@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 
-from skilltransfer.agent import SQLConfig, make_agent, resolve_impl
+from skilltransfer.agent import make_agent, resolve_impl
 from skilltransfer.agent.fast.allocator import keep_freed_memory
 from skilltransfer.config import to_typed
 from skilltransfer.diagnostics import evaluation_diagnostics
@@ -407,12 +407,7 @@ def _write_json(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
-def agent_config(values: dict, source: str) -> SQLConfig:
-    """`SQLConfig` from a composed or saved config; bad keys name `source` in one line."""
-    try:
-        return SQLConfig.from_dict(values)
-    except (TypeError, ValueError) as error:
-        raise UserError(f"{source}: {error}") from None
+write_json = _write_json  # atomic JSON write; evaluate's run.json uses it too
 
 
 def check_compatible(checkpoint: Checkpoint, specs: dict, task: str) -> None:
