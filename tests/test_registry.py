@@ -330,12 +330,13 @@ def test_periodic_replace_keeps_one_version_and_readers_never_see_a_mix(registry
 KILLED_SAVER = """
 import sys, time, pathlib, torch
 from skilltransfer import registry as reg
+from skilltransfer.registry import store
 root, point, marker, version = sys.argv[1], sys.argv[2], pathlib.Path(sys.argv[3]), sys.argv[4]
 def stop_here(name, path):
     if name == point:
         marker.write_text(str(path))
         time.sleep(120)  # the test kills us here
-reg._fault_hook = stop_here
+store._fault_hook = stop_here
 version = None if version == "new" else int(version)
 reg.Registry(root).save("skill", {"w": torch.full((8,), 2.0)}, {"env_steps": 2}, version=version)
 """
@@ -365,14 +366,17 @@ def test_killed_save_leaves_no_half_checkpoint(registry, tmp_path, point):
         registry.resolve("skill@v2")
     assert all(not problems for _, problems in registry.verify())
 
-    # The next save takes the uncommitted version number and cleans up the debris.
+    # The next save cleans up the debris; a number a folder on disk holds is never handed out
+    # again, and that folder stays where it is (no index row names it, but it may be all that
+    # is left of a lost index: `reindex` adopts it).
     again = save_simple(registry, "skill", 3.0)
-    assert again.ref == "skill@v2"
-    tensors, _ = registry.load("skill@v2")
+    expected = "skill@v2" if point == "staged" else "skill@v3"
+    assert again.ref == expected
+    tensors, _ = registry.load(expected)
     assert torch.all(tensors["q/net.0.weight"] == 3.0)
     assert list((internal / "staging").iterdir()) == []
-    if point == "renamed":  # the unindexed folder is kept aside, not deleted
-        assert len(list((internal / "orphans").iterdir())) == 1
+    if point == "renamed":
+        assert registry.unindexed() == [registry.root / "skill" / "v2"]
 
 
 @pytest.mark.parametrize("point", ["staged", "swapping"])
@@ -420,7 +424,10 @@ def test_lineage_follows_parents_and_stops_at_a_removed_one(registry, capsys):
     assert code == 0
     assert out.splitlines()[0].startswith("ft2@v1") and "└─ ft@v1" in out and "base@v1" in out
 
-    code, _, err = run_cli(capsys, "--registry", str(registry.root), "rm", "base")
+    code, _, err = run_cli(capsys, "--registry", str(registry.root), "rm", "base@v1")
+    assert code == 2 and "base@v1 is the parent of ft@v1" in err and "--force" in err
+    assert [c.ref for c in registry.lineage("ft2")] == ["ft2@v1", "ft@v1", "base@v1"]
+    code, _, err = run_cli(capsys, "--registry", str(registry.root), "rm", "base@v1", "--force")
     assert code == 0 and "ft@v1 names base@v1 as parent" in err
     assert [c.ref for c in registry.lineage("ft2")] == ["ft2@v1", "ft@v1"]
     out = run_cli(capsys, "--registry", str(registry.root), "lineage", "ft2", "--json")[1]
@@ -543,6 +550,6 @@ def test_cli_corrupt_checkpoint_fails_verify_and_rm_still_works(registry, capsys
     root = str(registry.root)
     code, out, _ = run_cli(capsys, "--registry", root, "verify", "walker")
     assert code == 1 and "FAILED  walker@v1" in out and "weights.safetensors" in out
-    code, out, _ = run_cli(capsys, "--registry", root, "rm", "walker")
+    code, out, _ = run_cli(capsys, "--registry", root, "rm", "walker@v1")
     assert code == 0 and "removed walker@v1" in out
     assert run_cli(capsys, "--registry", root, "list")[1].startswith("no checkpoints in")

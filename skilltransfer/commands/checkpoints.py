@@ -2,7 +2,8 @@
 
     skilltransfer checkpoints list [--json]
     skilltransfer checkpoints show REF [--json]
-    skilltransfer checkpoints rm REF
+    skilltransfer checkpoints rm NAME@vN [--force] | rm NAME --all [--force]
+    skilltransfer checkpoints reindex
     skilltransfer checkpoints lineage REF [--json]
     skilltransfer checkpoints verify [REF]
 
@@ -71,7 +72,10 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_argument("ref", metavar="REF", help=ref_help)
     sub.add_argument("--json", action="store_true", help="print the metadata as JSON")
     sub = command("rm", "remove a checkpoint (its version number is never reused)", _rm)
-    sub.add_argument("ref", metavar="REF", help=ref_help)
+    sub.add_argument("ref", metavar="REF", help="NAME@vN or a path; NAME with --all")
+    sub.add_argument("--all", action="store_true", help="remove every version of NAME")
+    sub.add_argument("--force", action="store_true", help="even if other checkpoints descend")
+    command("reindex", "rebuild the index from the checkpoint folders", _reindex)
     sub = command("lineage", "show a checkpoint's chain of parents", _lineage)
     sub.add_argument("ref", metavar="REF", help=ref_help)
     sub.add_argument("--json", action="store_true", help="print a JSON array, child first")
@@ -101,6 +105,7 @@ def _list(registry: Registry, args: argparse.Namespace) -> int:
         return 0
     if not checkpoints:
         print(f"no checkpoints in {registry.root}")
+        _note_unindexed(registry)
         return 0
     header = ("NAME", "VERSION", "TASK", "PARENT", "ENV STEPS", "CREATED (UTC)")
     rows = [
@@ -117,7 +122,18 @@ def _list(registry: Registry, args: argparse.Namespace) -> int:
     _print_table(header, rows)
     count = len(checkpoints)
     print(f"\n{count} checkpoint{'s' if count != 1 else ''} in {registry.root}")
+    _note_unindexed(registry)
     return 0
+
+
+def _note_unindexed(registry: Registry) -> None:
+    unindexed = registry.unindexed()
+    if unindexed:
+        print(
+            f"note: {len(unindexed)} checkpoint folder(s) not in the index (e.g. "
+            f"{unindexed[0]}); `skilltransfer checkpoints reindex` adds them",
+            file=sys.stderr,
+        )
 
 
 def _show(registry: Registry, args: argparse.Namespace) -> int:
@@ -132,7 +148,19 @@ def _show(registry: Registry, args: argparse.Namespace) -> int:
 
 
 def _rm(registry: Registry, args: argparse.Namespace) -> int:
-    removed = registry.remove(args.ref)
+    if args.all:
+        for removed in registry.remove_all(args.ref, force=args.force):
+            print(f"removed {removed.ref} ({removed.path})")
+        print(f"no versions of {args.ref} left")
+        return 0
+    if "@v" not in args.ref and "/" not in args.ref and not args.ref.startswith((".", "~")):
+        versions = [f"{c.name}@v{c.version}" for c in registry.list() if c.name == args.ref]
+        shown = ", ".join(versions) or "none"
+        raise UserError(
+            f"'{args.ref}' names no single version; give NAME@vN ({shown}), or --all to "
+            "remove every version"
+        )
+    removed = registry.remove(args.ref, force=args.force)
     print(f"removed {removed.ref} ({removed.path})")
     remaining = registry.list()
     versions = [f"v{c.version}" for c in remaining if c.name == removed.name]
@@ -148,6 +176,14 @@ def _rm(registry: Registry, args: argparse.Namespace) -> int:
             f"{'its' if one else 'their'} lineage now stops there",
             file=sys.stderr,
         )
+    return 0
+
+
+def _reindex(registry: Registry, args: argparse.Namespace) -> int:
+    indexed, skipped = registry.reindex()
+    for reason in skipped:
+        print(f"skipped {reason}", file=sys.stderr)
+    print(f"index rebuilt: {len(indexed)} checkpoints, {len(skipped)} folders skipped")
     return 0
 
 

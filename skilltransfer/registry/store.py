@@ -1,0 +1,620 @@
+"""`Registry`: save, find, verify, load and remove checkpoints under one root folder.
+
+How the guarantees are kept (docs/registry.md has the user's view):
+
+- Atomic: a save writes a complete folder under staging/, then, holding the index's write lock,
+  renames it into place and commits the index row. A crash before the commit leaves no row, so
+  readers, who only trust the index, never see a half checkpoint; a save that fails before its
+  commit undoes its renames.
+- Concurrent: version numbers are allocated inside that same write transaction (SQLite in WAL
+  mode), above every version the index or the disk knows, so N processes saving one name get
+  N distinct versions. Versions are never reused, not even after `remove` or a lost index, so
+  a `NAME@vN` written down as a parent keeps meaning one thing.
+- Verified: the index records the sha256 of metadata.json, which records the sha256 and size of
+  the weights. Every load re-hashes both and refuses a mismatch, naming checkpoint and file.
+- Replace: a periodic save of one run replaces its version in place. The old folder is moved to
+  previous/ and the new one renamed in, under the lock; readers that catch the moment read the
+  previous copy, whose hash the index still vouches for until the commit. A finished checkpoint
+  (metadata "complete": true) is never replaced.
+- No pickles: tensors go through safetensors, which cannot run code, and the rest through JSON.
+
+This module stores tensors and metadata only; it never imports the agent or any model.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import difflib
+import json
+import os
+import sqlite3
+import time
+from collections.abc import Callable, Iterator, Mapping
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from skilltransfer.errors import UserError
+from skilltransfer.provenance import provenance
+from skilltransfer.registry.folder import (
+    METADATA_FILE,
+    WEIGHTS_FILE,
+    UnsafeFile,
+    check_folder,
+    dump_json,
+    fsync_dir,
+    non_finite_tensor,
+    parse_metadata,
+    read_metadata,
+    serialize,
+    sha256,
+    stamp,
+    write_new_file,
+)
+from skilltransfer.registry.housekeeping import (
+    Internal,
+    checkpoint_folders,
+    delete,
+    disk_versions,
+    require_real_dir_or_absent,
+)
+from skilltransfer.registry.index import REINDEX_HINT, Index, Row
+from skilltransfer.registry.references import (
+    NAME_RE,
+    Checkpoint,
+    check_name,
+    parse_ref,
+    registry_root,
+)
+
+if TYPE_CHECKING:
+    import torch
+
+#: Tests set this to stop a save at a named point and kill the process there, to check that a
+#: crash never leaves a half checkpoint visible. It is called as hook(point, folder) at:
+#: "staged" (files written to the temporary folder, nothing locked or committed), "renamed"
+#: (new version's folder in place, lock held, index not committed) and "swapping" (a replace
+#: with the old folder moved aside and the new one not yet in place). None in normal use.
+_fault_hook: Callable[[str, Path], None] | None = None
+
+
+class Registry:
+    """Save, find, verify and remove checkpoints under one root folder.
+
+    Safe to use from several processes at once. Every method opens its own short-lived index
+    connection, so a Registry may be shared freely and survives forks.
+    """
+
+    def __init__(self, root: str | os.PathLike[str] | None = None) -> None:
+        self.root = registry_root(root)
+        self._internal = Internal(self.root)
+        self.index_path = self._internal.dir / "index.sqlite"
+        self._index = Index(self.index_path)
+
+    def __repr__(self) -> str:
+        return f"Registry({str(self.root)!r})"
+
+    # ----------------------------------------------------------------------------- writing
+
+    def save(
+        self,
+        name: str,
+        tensors: Mapping[str, torch.Tensor],
+        metadata: Mapping[str, Any],
+        *,
+        version: int | None = None,
+    ) -> Checkpoint:
+        """Write a checkpoint and make it visible atomically.
+
+        `version=None` adds the next version of `name` (1 for a new name). `version=N` replaces
+        version N, which must exist and not be finished (metadata "complete": true): a training
+        run saves periodically into the one version it created, and readers see either the old
+        or the new content, never a mix.
+
+        The registry fills in `name`, `version`, `created` (first save, ISO 8601 UTC),
+        `updated` (this save), `path`, `files` (sha256 per file), `file_bytes` and `provenance`,
+        overriding any such keys in `metadata`, and sets `parent` to None if absent. Any
+        failure (a full disk included) raises with nothing changed in the registry.
+        """
+        check_name(name)
+        if version is not None and (
+            isinstance(version, bool) or not isinstance(version, int) or version < 1
+        ):
+            raise ValueError(f"version must be a positive int or None, not {version!r}")
+        weights = serialize(tensors)
+        if not isinstance(metadata, Mapping):
+            raise TypeError(f"metadata must be a mapping, not {type(metadata).__name__}")
+        base = dict(metadata)
+        base.setdefault("parent", None)
+        base["files"] = {WEIGHTS_FILE: sha256(weights)}
+        base["file_bytes"] = {WEIGHTS_FILE: len(weights)}
+        base["provenance"] = provenance()
+
+        staging = None
+        try:
+            self._internal.clean_stale()
+            staging = self._internal.new_staging_folder(name)
+            write_new_file(staging / WEIGHTS_FILE, weights)
+            if version is None:
+                return self._commit_new(name, staging, base)
+            return self._commit_replace(name, version, staging, base)
+        except OSError as error:
+            raise UserError(
+                f"cannot save {name} in the registry at {self.root}: {_os_reason(error)}; "
+                "nothing in the registry was changed"
+            ) from None
+        finally:
+            if staging is not None:  # gone after a successful rename: this is a failure's debris
+                delete(staging)
+
+    def check_writable(self) -> None:
+        """Raise UserError now if a save would fail for want of a usable, writable registry.
+
+        Training calls this before its first step, so that the work is not lost at the end.
+        """
+        try:
+            probe = self._internal.new_staging_folder("probe")
+        except OSError as error:
+            raise UserError(
+                f"cannot write to the registry at {self.root}: {_os_reason(error)}"
+            ) from None
+        delete(probe)
+        with self._index.connect(create=True) as conn:
+            assert conn is not None
+            self._index.fetch_all(conn)  # a damaged index fails here, naming `reindex`
+
+    def _commit_new(self, name: str, staging: Path, base: dict[str, Any]) -> Checkpoint:
+        _fault("staged", staging)
+        with self._index.connect(create=True) as conn, self._index.write(conn) as tx:
+            assert conn is not None
+            self._recover(conn, name)
+            # Above everything known: a lost index must not hand out a number again.
+            known = [v for v, _ in self._internal.previous_copies(name)]
+            known += disk_versions(self.root, name)
+            version = max([self._index.last_version(conn, name), *known]) + 1
+            now = _now()
+            final = self._folder(name, version)
+            text = dump_json(stamp(base, name, version, created=now, updated=now, path=final))
+            write_new_file(staging / METADATA_FILE, text.encode())
+            fsync_dir(staging)
+            require_real_dir_or_absent(final.parent)
+            final.parent.mkdir(exist_ok=True)
+            tx.rename(staging, final)
+            fsync_dir(final.parent)
+            _fault("renamed", final)
+            tx.execute(
+                "INSERT INTO names (name, last_version) VALUES (?, ?) "
+                "ON CONFLICT (name) DO UPDATE SET last_version = excluded.last_version",
+                (name, version),
+            )
+            tx.execute(
+                "INSERT INTO checkpoints (name, version, revision, metadata, metadata_sha256)"
+                " VALUES (?, ?, 1, ?, ?)",
+                (name, version, text, sha256(text.encode())),
+            )
+        return self._checkpoint(name, version, json.loads(text))  # as stored
+
+    def _commit_replace(
+        self, name: str, version: int, staging: Path, base: dict[str, Any]
+    ) -> Checkpoint:
+        with self._index.connect(create=True) as conn:
+            assert conn is not None
+            old = self._replaceable(conn, name, version)
+            final = self._folder(name, version)
+            created = _decode(old).get("created", _now())
+            text = dump_json(stamp(base, name, version, created=created, updated=_now(), path=final))
+            write_new_file(staging / METADATA_FILE, text.encode())
+            fsync_dir(staging)
+            _fault("staged", staging)
+
+            previous = self._internal.area("previous") / self._internal.previous_name(name, version)
+            with self._index.write(conn) as tx:
+                self._recover(conn, name)
+                self._replaceable(conn, name, version)  # still there, still unfinished
+                require_real_dir_or_absent(final.parent)
+                if os.path.lexists(final):
+                    tx.rename(final, previous)
+                _fault("swapping", final)
+                tx.rename(staging, final)
+                fsync_dir(final.parent)
+                tx.execute(
+                    "UPDATE checkpoints SET revision = revision + 1, metadata = ?, "
+                    "metadata_sha256 = ? WHERE name = ? AND version = ?",
+                    (text, sha256(text.encode()), name, version),
+                )
+        # Committed: the old copy is garbage. Its folder name is ours alone, so deleting it
+        # outside the lock cannot touch another writer's files.
+        delete(previous)
+        return self._checkpoint(name, version, json.loads(text))  # as stored
+
+    def _replaceable(self, conn: sqlite3.Connection, name: str, version: int) -> Row:
+        row = self._index.fetch(conn, name, version)
+        if row is None:
+            raise self._not_found(conn, name, version, action="replace")
+        if _decode(row).get("complete") is True:
+            raise UserError(
+                f"{name}@v{version} is a finished checkpoint and is never rewritten; "
+                "save a new version instead"
+            )
+        return row
+
+    def _recover(self, conn: sqlite3.Connection, name: str) -> None:
+        rows = {row.version: row for row in self._index.fetch_all(conn, name)}
+        self._internal.recover(name, rows, self._folder)
+
+    def remove(self, ref: str, *, force: bool = False) -> Checkpoint:
+        """Delete a checkpoint from the index and the disk; its version number is not reused.
+
+        A checkpoint that other checkpoints name as their parent is refused unless `force`.
+        """
+        checkpoint = self.resolve(ref)
+        if not self._indexed(checkpoint):
+            raise UserError(
+                f"'{ref}' is a folder outside the registry at {self.root}; "
+                "delete it yourself if you mean to"
+            )
+        if not force:
+            self._refuse_children([checkpoint])
+        self._remove(checkpoint)
+        return checkpoint
+
+    def remove_all(self, name: str, *, force: bool = False) -> list[Checkpoint]:
+        """Remove every version of `name`; refused if another checkpoint descends from one."""
+        check_name(name)
+        doomed = [c for c in self.list() if c.name == name]
+        if not doomed:
+            self.resolve(name)  # the error that says what exists
+        if not force:
+            self._refuse_children(doomed)
+        for checkpoint in reversed(doomed):
+            self._remove(checkpoint)
+        return doomed
+
+    def children(self, checkpoint: Checkpoint) -> list[Checkpoint]:
+        """The checkpoints that name `checkpoint` as their parent."""
+        names = {checkpoint.ref, str(checkpoint.path)}
+        return [c for c in self.list() if c.metadata.get("parent") in names]
+
+    def _refuse_children(self, doomed: list[Checkpoint]) -> None:
+        refs = {c.ref for c in doomed}
+        for checkpoint in doomed:
+            kept = [c.ref for c in self.children(checkpoint) if c.ref not in refs]
+            if kept:
+                raise UserError(
+                    f"{checkpoint.ref} is the parent of {', '.join(kept)}, whose lineage would "
+                    "stop there; remove those first, or pass --force (force=True) to remove it "
+                    "anyway"
+                )
+
+    def _remove(self, checkpoint: Checkpoint) -> None:
+        name, version = checkpoint.name, checkpoint.version
+        final = self._folder(name, version)
+        trash = None
+        try:
+            with self._index.connect(create=True) as conn, self._index.write(conn) as tx:
+                assert conn is not None
+                if self._index.fetch(conn, name, version) is None:
+                    raise self._not_found(conn, name, version, action="remove")
+                tx.execute("DELETE FROM checkpoints WHERE name = ? AND version = ?", (name, version))
+                require_real_dir_or_absent(final.parent)
+                if os.path.lexists(final):
+                    trash = self._internal.area("trash") / os.urandom(16).hex()
+                    tx.rename(final, trash)
+                # Tidy NAME/ once its last version is gone; under the lock, because a writer
+                # creates NAME/ just before renaming its new version into it.
+                with contextlib.suppress(OSError):
+                    final.parent.rmdir()
+        except OSError as error:
+            raise UserError(f"cannot remove {checkpoint.ref}: {_os_reason(error)}") from None
+        if trash is not None:
+            delete(trash)
+
+    # ----------------------------------------------------------------------------- reading
+
+    def resolve(self, ref: str) -> Checkpoint:
+        """Find the checkpoint a reference names: NAME (latest), NAME@vN, NAME@latest or a path.
+
+        A reference is a path if it contains a path separator or starts with '.' or '~'; write
+        ./NAME for a folder in the current directory. Raises UserError naming the reference.
+        """
+        parsed = parse_ref(ref)
+        if isinstance(parsed, Path):
+            return self._resolve_path(ref, parsed)
+        name, version = parsed
+        with self._reading() as conn:
+            if conn is None:
+                raise UserError(f"unknown checkpoint '{ref}': the registry at {self.root} is empty")
+            if version is None:
+                versions = self._index.versions(conn, name)
+                if not versions:
+                    raise self._not_found(conn, name, None, action="find", ref=ref)
+                version = versions[-1]
+            row = self._index.fetch(conn, name, version)
+            if row is None:
+                raise self._not_found(conn, name, version, action="find", ref=ref)
+        return self._checkpoint_from_row(row)
+
+    def load(self, ref: str) -> tuple[dict[str, torch.Tensor], Checkpoint]:
+        """Verify every hash of a checkpoint, then return its tensors (on the CPU) and itself.
+
+        Raises UserError naming the checkpoint and the file on any mismatch, truncation,
+        missing or irregular file, and on non-finite weights; nothing unverified is ever
+        deserialised.
+        """
+        checkpoint = self.resolve(ref)
+        checkpoint, problems, weights = self._read_verified(checkpoint, keep_weights=True)
+        label = ref if ref == checkpoint.ref else f"'{ref}' ({checkpoint.ref})"
+        if problems:
+            raise UserError(
+                f"checkpoint {label} at {checkpoint.path} failed verification: "
+                + "; ".join(problems)
+            )
+        assert weights is not None
+        from safetensors.torch import load as load_safetensors
+
+        try:
+            tensors = load_safetensors(weights)
+        except Exception as error:  # safetensors raises its own error types; any means unusable
+            raise UserError(
+                f"checkpoint {label}: {WEIGHTS_FILE} is not a valid safetensors file ({error})"
+            ) from None
+        bad = non_finite_tensor(tensors)
+        if bad is not None:
+            raise UserError(
+                f"checkpoint {label} holds non-finite weights (NaN or infinity in {bad!r}); "
+                "refused"
+            )
+        return tensors, checkpoint
+
+    def list(self) -> list[Checkpoint]:
+        """Every checkpoint in the index, by name then version. Reads the index only."""
+        with self._reading() as conn:
+            if conn is None:
+                return []
+            rows = self._index.fetch_all(conn)
+        return [self._checkpoint_from_row(row) for row in rows]
+
+    def unindexed(self) -> list[Path]:
+        """Checkpoint folders on disk that the index does not list (`reindex` adds them)."""
+        known = {(c.name, c.version) for c in self.list()}
+        return [f for n, v, f in checkpoint_folders(self.root) if (n, v) not in known]
+
+    def lineage(self, ref: str) -> list[Checkpoint]:
+        """The checkpoint, its parent, grandparent, ...: follows metadata["parent"] references.
+
+        The chain stops early at a parent that no longer resolves (removed) or at a cycle; the
+        last element's `metadata["parent"]` then still names what is missing.
+        """
+        chain = [self.resolve(ref)]
+        seen = {chain[0].ref}
+        while parent := chain[-1].metadata.get("parent"):
+            try:
+                checkpoint = self.resolve(str(parent))
+            except UserError:
+                break
+            if checkpoint.ref in seen:
+                break
+            chain.append(checkpoint)
+            seen.add(checkpoint.ref)
+        return chain
+
+    def verify(self, ref: str | None = None) -> list[tuple[Checkpoint, list[str]]]:
+        """Re-hash one checkpoint, or all indexed ones; per checkpoint, its problems (empty: ok)."""
+        targets = [self.resolve(ref)] if ref is not None else self.list()
+        results = []
+        for checkpoint in targets:
+            checkpoint, problems, _ = self._read_verified(checkpoint, keep_weights=False)
+            results.append((checkpoint, problems))
+        return results
+
+    def reference_for(self, checkpoint: Checkpoint) -> str:
+        """How a child should record `checkpoint` as its parent.
+
+        'NAME@vN' if it lives in this registry; otherwise its absolute folder path, because the
+        same NAME@vN may mean something else here.
+        """
+        return checkpoint.ref if self._indexed(checkpoint) else str(checkpoint.path)
+
+    def is_indexed(self, checkpoint: Checkpoint) -> bool:
+        """Is this checkpoint one of this registry's (rather than a folder named by path)?"""
+        return self._indexed(checkpoint)
+
+    # ----------------------------------------------------------------------------- reindex
+
+    def reindex(self) -> tuple[list[str], list[str]]:
+        """Rebuild the index from the checkpoint folders; (refs indexed, folders skipped + why).
+
+        Run it while nothing else writes to the registry. Version numbers stay retired: every
+        version the old index (if readable) or the disk knows is remembered as allocated.
+        """
+        rows, skipped = [], []
+        last = self._index.readable_last_versions()
+        for name, version, folder in checkpoint_folders(self.root):
+            last[name] = max(last.get(name, 0), version)
+            try:
+                data, metadata = read_metadata(folder)
+            except UnsafeFile as problem:
+                skipped.append(f"{folder}: {problem}")
+                continue
+            if metadata.get("name") != name or metadata.get("version") != version:
+                skipped.append(
+                    f"{folder}: its {METADATA_FILE} names {metadata.get('name')!r} "
+                    f"version {metadata.get('version')!r}"
+                )
+                continue
+            rows.append(Row(name, version, 1, data.decode("utf-8", "replace"), sha256(data)))
+        previous = self._internal.existing_area("previous")
+        for entry in previous.iterdir() if previous is not None else ():
+            name, at, rest = entry.name.partition("@v")
+            if at and NAME_RE.fullmatch(name) and rest.split(".")[0].isdigit():
+                last[name] = max(last.get(name, 0), int(rest.split(".")[0]))
+        self._internal.area("staging")  # refuses a .registry that is a link
+        self._index.rebuild(rows, last)
+        return [f"{r.name}@v{r.version}" for r in rows], skipped
+
+    # ------------------------------------------------------------------------ verification
+
+    def _read_verified(
+        self, checkpoint: Checkpoint, *, keep_weights: bool
+    ) -> tuple[Checkpoint, list[str], bytes | None]:
+        """Check a checkpoint's files against its hashes; (checkpoint, problems, weights bytes).
+
+        For an indexed checkpoint a concurrent replace may be moving folders; the previous copy
+        stays valid until the index commits, and a changed revision means "read again".
+        """
+        if not self._indexed(checkpoint):
+            problems, weights = check_folder(checkpoint.path, None, keep_weights)
+            return checkpoint, problems, weights
+        name, version = checkpoint.name, checkpoint.version
+        problems: list[str] = []
+        for _attempt in range(5):
+            row = self._fetch_one(name, version)
+            if row is None:
+                raise UserError(f"checkpoint {name}@v{version} was removed from the registry")
+            checkpoint = self._checkpoint_from_row(row)
+            problems = []
+            for pass_ in range(2):  # a second pass rides out a folder swap caught mid-way
+                if pass_:
+                    time.sleep(0.02)
+                for folder in self._candidate_folders(name, version):
+                    found, weights = check_folder(folder, row.metadata_sha256, keep_weights)
+                    if not found:
+                        return checkpoint, [], weights
+                    problems = problems or found  # report the canonical folder's problems
+            again = self._fetch_one(name, version)
+            if again is None or again.revision == row.revision:
+                break  # nothing was replaced meanwhile: the problems are real
+        return checkpoint, problems, None
+
+    def _candidate_folders(self, name: str, version: int) -> Iterator[Path]:
+        # The canonical folder first; the previous copies are listed only after it was read,
+        # because a replace moves the old folder there before the canonical one disappears.
+        final = self._folder(name, version)
+        if os.path.islink(final.parent) or os.path.islink(final):
+            raise UserError(
+                f"checkpoint {name}@v{version}: {final} goes through a symbolic link; the "
+                "registry never follows links in its own folders"
+            )
+        yield final
+        for _, folder in self._internal.previous_copies(name, version):
+            yield folder
+
+    # ---------------------------------------------------------------------------- internals
+
+    @contextlib.contextmanager
+    def _reading(self) -> Iterator[sqlite3.Connection | None]:
+        """An index connection for reading; None for an empty registry.
+
+        A registry with checkpoint folders but no (or an empty) index has lost its index:
+        that is an error naming `reindex`, never "empty", so nobody acts on a wrong picture.
+        """
+        with self._index.connect(create=False) as conn:
+            if conn is None and next(checkpoint_folders(self.root), None) is not None:
+                state = "an empty" if self.index_path.exists() else "no"
+                raise UserError(
+                    f"the registry at {self.root} has checkpoint folders but {state} index; "
+                    + REINDEX_HINT.replace("rebuild it", "rebuild the index")
+                )
+            yield conn
+
+    def _fetch_one(self, name: str, version: int) -> Row | None:
+        with self._index.connect(create=False) as conn:
+            return self._index.fetch(conn, name, version) if conn is not None else None
+
+    def _folder(self, name: str, version: int) -> Path:
+        return self.root / name / f"v{version}"
+
+    def _indexed(self, checkpoint: Checkpoint) -> bool:
+        return _same_path(checkpoint.path, self._folder(checkpoint.name, checkpoint.version))
+
+    def _checkpoint(self, name: str, version: int, metadata: dict[str, Any]) -> Checkpoint:
+        path = self._folder(name, version)
+        return Checkpoint(name, version, path, {**metadata, "path": str(path)})
+
+    def _checkpoint_from_row(self, row: Row) -> Checkpoint:
+        return self._checkpoint(row.name, row.version, _decode(row))
+
+    def _resolve_path(self, ref: str, folder: Path) -> Checkpoint:
+        folder = folder.absolute()
+        if not folder.is_dir():
+            raise UserError(f"checkpoint folder '{ref}' does not exist")
+        if not os.path.lexists(folder / METADATA_FILE):
+            raise UserError(f"'{ref}' is not a checkpoint folder (no {METADATA_FILE})")
+        try:
+            _, metadata = read_metadata(folder)
+        except UnsafeFile as problem:
+            raise UserError(f"checkpoint '{ref}': {problem}") from None
+        name, version = metadata.get("name"), metadata.get("version")
+        if (
+            not isinstance(name, str)
+            or not isinstance(version, int)
+            or isinstance(version, bool)
+            or version < 1
+        ):
+            raise UserError(
+                f"'{ref}' is not a skilltransfer checkpoint ({METADATA_FILE} has no name/version)"
+            )
+        # A path into this registry means the indexed checkpoint, with the index's guarantees.
+        if NAME_RE.fullmatch(name) and _same_path(folder, self._folder(name, version)):
+            with contextlib.suppress(UserError):
+                return self.resolve(f"{name}@v{version}")
+            raise UserError(
+                f"'{ref}' is inside the registry at {self.root} but not in its index (left by "
+                "an interrupted save?); copy it elsewhere to load it by path, or run "
+                "`skilltransfer checkpoints reindex`"
+            )
+        return Checkpoint(name, version, folder, {**metadata, "path": str(folder)})
+
+    def _not_found(
+        self,
+        conn: sqlite3.Connection,
+        name: str,
+        version: int | None,
+        *,
+        action: str,
+        ref: str | None = None,
+    ) -> UserError:
+        """The error for a missing name or version, listing what does exist."""
+        ref = ref or f"{name}@v{version}"
+        versions = self._index.versions(conn, name)
+        if versions:
+            shown = ", ".join(f"v{v}" for v in versions)
+            return UserError(f"cannot {action} checkpoint '{ref}': {name} has versions {shown}")
+        names = self._index.names(conn)
+        if not names:
+            return UserError(f"unknown checkpoint '{ref}': the registry at {self.root} is empty")
+        close = difflib.get_close_matches(name, names, n=3, cutoff=0.5)
+        if close:
+            return UserError(f"unknown checkpoint '{ref}'; did you mean {', '.join(close)}?")
+        shown = ", ".join(names[:12]) + (", ..." if len(names) > 12 else "")
+        return UserError(f"unknown checkpoint '{ref}'; the registry has {shown}")
+
+
+def _decode(row: Row) -> dict[str, Any]:
+    """A row's metadata; a UserError naming `reindex` if the index holds something else."""
+    try:
+        return parse_metadata(row.metadata_text.encode())
+    except UnsafeFile:
+        raise UserError(
+            f"the registry index holds unreadable metadata for {row.name}@v{row.version}; "
+            + REINDEX_HINT
+        ) from None
+
+
+def _os_reason(error: OSError) -> str:
+    """'No space left on device (/path)': an OSError as a short phrase."""
+    reason = error.strerror or str(error) or type(error).__name__
+    return f"{reason} ({error.filename})" if error.filename else reason
+
+
+def _same_path(a: Path, b: Path) -> bool:
+    return os.path.realpath(a) == os.path.realpath(b)
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+def _fault(point: str, path: Path) -> None:
+    if _fault_hook is not None:
+        _fault_hook(point, path)
