@@ -4,7 +4,8 @@
     skilltransfer rollouts verify FILE_OR_DIR [--tolerance X]
     skilltransfer rollouts replay FILE_OR_DIR --video OUT.mp4 [--episode N] [--camera C]
 
-`verify` exits 1 when the largest replay deviation exceeds the tolerance. Mistakes in the input
+`verify` exits 1 when the largest replay deviation exceeds the tolerance or any file is
+damaged (cut off, bad bytes, an incomplete episode). Mistakes in the input
 (a missing file, not an MCAP file, an episode not in the file) raise `UserError`, which the
 top-level CLI prints as one line with exit status 2.
 """
@@ -101,6 +102,8 @@ def main(argv: list[str]) -> int:
             f"{result['steps']} steps in {result['episodes']} episode(s): {verdict} tolerance "
             f"{result['tolerance']:g}"
         )
+        if result["damaged"]:
+            print(f"FAILED: {len(result['damaged'])} damaged file(s)")
         return 0 if result["ok"] else 1
 
     camera: int | str = int(args.camera) if args.camera.lstrip("-").isdigit() else args.camera

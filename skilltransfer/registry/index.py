@@ -217,7 +217,9 @@ class Index:
                          row.metadata_sha256),
                     )  # fmt: skip
                 for name, last in last_versions.items():
-                    conn.execute("INSERT INTO names (name, last_version) VALUES (?, ?)", (name, last))
+                    conn.execute(
+                        "INSERT INTO names (name, last_version) VALUES (?, ?)", (name, last)
+                    )
                 conn.execute("COMMIT")
             finally:
                 conn.close()  # the last connection: its log is checkpointed into the file

@@ -202,7 +202,9 @@ class Registry:
             old = self._replaceable(conn, name, version)
             final = self._folder(name, version)
             created = _decode(old).get("created", _now())
-            text = dump_json(stamp(base, name, version, created=created, updated=_now(), path=final))
+            text = dump_json(
+                stamp(base, name, version, created=created, updated=_now(), path=final)
+            )
             write_new_file(staging / METADATA_FILE, text.encode())
             fsync_dir(staging)
             _fault("staged", staging)
@@ -295,7 +297,9 @@ class Registry:
                 assert conn is not None
                 if self._index.fetch(conn, name, version) is None:
                     raise self._not_found(conn, name, version, action="remove")
-                tx.execute("DELETE FROM checkpoints WHERE name = ? AND version = ?", (name, version))
+                tx.execute(
+                    "DELETE FROM checkpoints WHERE name = ? AND version = ?", (name, version)
+                )
                 require_real_dir_or_absent(final.parent)
                 if os.path.lexists(final):
                     trash = self._internal.area("trash") / os.urandom(16).hex()
@@ -361,8 +365,7 @@ class Registry:
         bad = non_finite_tensor(tensors)
         if bad is not None:
             raise UserError(
-                f"checkpoint {label} holds non-finite weights (NaN or infinity in {bad!r}); "
-                "refused"
+                f"checkpoint {label} holds non-finite weights (NaN or infinity in {bad!r}); refused"
             )
         return tensors, checkpoint
 
