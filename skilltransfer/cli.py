@@ -56,6 +56,10 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `skilltransfer checkpoints list | head`: the reader left
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as error:  # a full disk, a vanished folder: the machine's problem, one line
+        where = f" ({error.filename})" if error.filename else ""
+        print(f"skilltransfer {command}: error: {error.strerror or error}{where}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -52,10 +52,22 @@ def test_compare_transfer_sweep_report_and_rebuild(pretrained, capsys):
     assert schedules == {(0, 50, 100)}
     assert {r["config"]["agent"]["reward_scale"] for r in runs} == {0.1}
 
-    live = (cmp / "metrics.json").read_text()
-    (cmp / "metrics.json").unlink()
+    # Rebuilt from the runs alone: the same numbers, in a new folder; the original report and
+    # its reproduce commands stay as they were, and the new one records both commands.
+    live = {p.name: p.read_bytes() for p in cmp.iterdir() if p.is_file()}
     assert main(["compare-transfer", "--runs", str(cmp / "runs")]) == 0
-    assert (cmp / "metrics.json").read_text() == live
+    assert {p.name: p.read_bytes() for p in cmp.iterdir() if p.is_file()} == live
+    [rebuilt] = cmp.glob("rebuilt_*")
+    assert (rebuilt / "metrics.json").read_bytes() == live["metrics.json"]
+    commands = json.loads((rebuilt / "reproduce.json").read_text())["commands"]
+    assert commands == [*json.loads(live["reproduce.json"])["commands"], commands[-1]]
+    assert "--runs" in commands[-1]
+    # hydra.run.dir is honoured, and never an existing report's folder
+    assert main(["compare-transfer", "--runs", str(cmp / "runs"), "hydra.run.dir=again"]) == 0
+    assert (pretrained / "again" / "metrics.json").read_bytes() == live["metrics.json"]
+    assert main(["compare-transfer", "--runs", str(cmp / "runs"), f"out={cmp}"]) == 2
+    assert "already in use" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in cmp.iterdir() if p.is_file()} == live
 
 
 def test_compare_transfer_user_errors(pretrained, capsys):

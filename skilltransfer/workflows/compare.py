@@ -12,8 +12,10 @@ without training; it computes the very same numbers, since both paths call `buil
 
 from __future__ import annotations
 
+import json
 import os
 import shlex
+from datetime import datetime, timezone
 from pathlib import Path
 
 from hydra._internal.hydra import Hydra
@@ -26,6 +28,7 @@ from omegaconf import DictConfig, OmegaConf
 from skilltransfer.config import CONF_DIR, load_config, save_config, task_defaults_overrides
 from skilltransfer.errors import UserError
 from skilltransfer.report import build_report
+from skilltransfer.workflows.checks import check_run_folder
 from skilltransfer.workflows.finetune import prepare
 from skilltransfer.workflows.train import split_from, train
 
@@ -53,6 +56,7 @@ def main(argv: list[str]) -> int:
     if not refs:
         raise UserError("compare-transfer needs at least one --from REF (or --runs DIR ...)")
     cfg, run_dir = load_config("compare-transfer", overrides)
+    check_run_folder(run_dir)
     if cfg.seeds < 1:
         raise UserError(f"seeds={cfg.seeds}: need at least one seed per arm")
     # Check every source against the task before anything trains; record exact versions.
@@ -110,7 +114,10 @@ def multirun(overrides: list[str]) -> list:
 
 
 def rebuild(argv: list[str]) -> int:
-    """`--runs DIR [DIR ...] [threshold=X] [hydra.run.dir=OUT]`: the report, no training."""
+    """`--runs DIR [DIR ...] [threshold=X] [out=OUT | hydra.run.dir=OUT]`: the report, no training.
+
+    The original report stays as it is; the rebuilt one records its commands and this one.
+    """
     dirs, i = [], argv.index("--runs") + 1
     options = argv[: i - 1]
     while i < len(argv) and "=" not in argv[i] and not argv[i].startswith("--"):
@@ -123,10 +130,39 @@ def rebuild(argv: list[str]) -> int:
     unknown = set(values) - {"threshold", "hydra", "out"}
     if unknown or any("=" not in o for o in options):
         raise UserError(f"with --runs only threshold=X and out=DIR apply; got {options}")
-    if values.get("out"):
-        out = Path(values.out)
-    else:  # in place: the compare folder that holds runs/
-        out = dirs[0].parent if dirs[0].name == "runs" else dirs[0]
-    paths = build_report(dirs, out, threshold=values.get("threshold"))
+    # The compare folder that holds runs/: its report is never rewritten; the new one goes to
+    # out=DIR / hydra.run.dir=DIR, or to a fresh folder beside it.
+    home = dirs[0].parent if dirs[0].name == "runs" else dirs[0]
+    chosen = values.get("out") or OmegaConf.select(values, "hydra.run.dir")
+    if chosen:
+        out = Path(str(chosen))
+        check_run_folder(out)
+    else:
+        stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d_%H-%M-%S")
+        out = home / f"rebuilt_{stamp}"
+        for suffix in range(2, 1000):
+            if not out.exists():
+                break
+            out = home / f"rebuilt_{stamp}_{suffix}"
+    extra = _reproduce(home)
+    extra["commands"] = [*extra.get("commands", []), shlex.join(["skilltransfer", *argv])]
+    paths = build_report(dirs, out, threshold=values.get("threshold"), extra=extra)
     print(f"report: {paths['markdown']}")
     return 0
+
+
+def _reproduce(folder: Path) -> dict:
+    """What the original report recorded (commands, checkpoints, sweep), if it is readable."""
+    path = folder / "reproduce.json"
+    try:
+        if not path.is_file() or path.stat().st_size > 1 << 24:  # a report's, not a huge file
+            return {}
+        recorded = json.loads(path.read_text())
+    except (OSError, ValueError, RecursionError):
+        return {}
+    if not isinstance(recorded, dict):
+        return {}
+    commands = recorded.get("commands")
+    if not isinstance(commands, list) or not all(isinstance(c, str) for c in commands):
+        recorded.pop("commands", None)
+    return recorded

@@ -21,6 +21,7 @@ from skilltransfer.errors import UserError
 from skilltransfer.provenance import provenance
 from skilltransfer.registry import Registry
 from skilltransfer.rollouts import RolloutLogger
+from skilltransfer.workflows.checks import check_run_folder, load_agent_state
 from skilltransfer.workflows.train import check_compatible, setup_torch, spec_metadata, split_from
 
 
@@ -29,6 +30,7 @@ def main(argv: list[str]) -> int:
     if len(refs) != 1:
         raise UserError("evaluate needs exactly one --from REF (NAME, NAME@vN or a path)")
     cfg, run_dir = load_config("evaluate", overrides)
+    check_run_folder(run_dir)
     device = setup_torch(cfg)
     tensors, checkpoint = Registry(cfg.registry).load(refs[0])
     env = make_env(cfg.task, seed=cfg.seed)
@@ -37,7 +39,7 @@ def main(argv: list[str]) -> int:
     agent_cfg = SQLConfig.from_dict(checkpoint.metadata["config"]["agent"])
     act_dim = int(np.prod(env.action_spec().shape))
     agent = SQLAgent(flatten.dim, act_dim, agent_cfg, seed=cfg.seed, device=device)
-    agent.load_state(tensors, parts=("q", "q_target", "sampler"))
+    load_agent_state(agent, checkpoint, tensors, None, ("q", "q_target", "sampler"))
     save_config(cfg, run_dir)
 
     meta = {

@@ -15,6 +15,7 @@ from skilltransfer.config import load_config, save_config
 from skilltransfer.envs import ObservationFlattener, make_env
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry
+from skilltransfer.workflows.checks import check_run_folder
 from skilltransfer.workflows.train import (
     Initialisation,
     check_compatible,
@@ -62,6 +63,7 @@ def main(argv: list[str]) -> int:
     if len(refs) != 1:
         raise UserError("finetune needs exactly one --from REF (NAME, NAME@vN or a path)")
     cfg, run_dir = load_config("finetune", overrides)
+    check_run_folder(run_dir)
     init = prepare(refs[0], cfg, overrides)
     save_config(cfg, run_dir)
     source = init.reference

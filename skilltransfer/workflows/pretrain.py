@@ -1,20 +1,26 @@
 """`skilltransfer pretrain task=T [seed=S] [steps=N] [name=NAME] [resume=REF [steps=N]]`.
 
 A resume continues the saved run (weights, optimiser moments, RNG, env-step and update
-counts, evaluation history) with its own config, into the same checkpoint version. The replay
-buffer is not saved, so a resumed run refills `train.min_replay` transitions first.
+counts, evaluation history) with its own config. An unfinished checkpoint of this registry is
+continued in its own version; a finished one (given more steps) or one from outside this
+registry continues into a new version that records where it came from (`resumed_from`), so
+nothing saved is ever written over. Other keys may only repeat the checkpoint's values. The
+replay buffer is not saved, so a resumed run refills `train.min_replay` transitions first.
 """
 
 from __future__ import annotations
 
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 from skilltransfer.config import load_config, save_config
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Registry
+from skilltransfer.workflows.checks import check_run_folder, require_training_metadata
 from skilltransfer.workflows.train import Initialisation, split_from, train
 
 ALL_PARTS = ("q", "q_target", "sampler", "q_optim", "sampler_optim")
+# Keys that change how a run executes, not what it computes: a resume takes them as given.
+RUNTIME_KEYS = ("registry", "threads", "device", "tensorboard", "resume", "hydra", "steps")
 
 
 def main(argv: list[str]) -> int:
@@ -22,17 +28,61 @@ def main(argv: list[str]) -> int:
     if refs:
         raise UserError("pretrain takes no --from; to start from a checkpoint: finetune --from REF")
     cfg, run_dir = load_config("pretrain", overrides)
-    init, name = None, cfg.name or cfg.task
+    check_run_folder(run_dir)
+    init, name, parent = None, cfg.name or cfg.task, None
     if cfg.resume:
-        # Continue the saved run with its own config, in the same checkpoint version.
-        tensors, checkpoint = Registry(cfg.registry).load(cfg.resume)
-        stored = OmegaConf.create(checkpoint.metadata["config"])
-        stored.registry = cfg.registry
-        if any(o.startswith("steps=") for o in overrides):  # the one thing a resume may change
-            stored.steps = cfg.steps
-        cfg, name = stored, checkpoint.name
-        extra = checkpoint.metadata["agent_extra"]
-        init = Initialisation(tensors, extra, ALL_PARTS, checkpoint)
+        cfg, init = resume(cfg, overrides)
+        name, parent = init.checkpoint.name, init.checkpoint.metadata.get("parent")
     save_config(cfg, run_dir)
-    train(cfg, run_dir, name=name, init=init, resume=init is not None)
+    train(cfg, run_dir, name=name, init=init, resume=init is not None, parent=parent)
     return 0
+
+
+def resume(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, Initialisation]:
+    """The checkpoint's own config (with the runtime keys given) and its state to continue."""
+    registry = Registry(cfg.registry)
+    tensors, checkpoint = registry.load(cfg.resume)
+    require_training_metadata(checkpoint, resume=True)
+    meta = checkpoint.metadata
+    stored = OmegaConf.create(meta["config"])
+    conflicts = []
+    for override in overrides:
+        key = override.split("=", 1)[0].lstrip("+~")
+        if key == "name":
+            if cfg.name is not None and cfg.name != checkpoint.name:
+                conflicts.append(f"name={cfg.name} (it is {checkpoint.name})")
+        elif key.split(".")[0].split("/")[0] not in RUNTIME_KEYS:
+            ours = OmegaConf.select(cfg, key, default=None)
+            theirs = OmegaConf.select(stored, key, default=None)
+            if ours != theirs:
+                conflicts.append(f"{key}={ours} (it has {theirs})")
+    if conflicts:
+        raise UserError(
+            f"resume={cfg.resume} continues {checkpoint.ref} with its own config, and "
+            f"{', '.join(conflicts)} conflict with it; drop them, or start a new run "
+            f"(finetune --from {checkpoint.ref} ... to build on it)"
+        )
+    with open_dict(stored):
+        stored.registry = cfg.registry
+        for key in ("threads", "device", "tensorboard"):
+            if any(o.split("=", 1)[0].lstrip("+") == key for o in overrides):
+                stored[key] = cfg[key]
+        if any(o.startswith("steps=") for o in overrides):
+            stored.steps = cfg.steps
+    done, finished = int(meta["env_steps"]), meta.get("complete") is True
+    if int(stored.steps) <= done:
+        if finished:
+            raise UserError(
+                f"{checkpoint.ref} finished its {done} steps; give steps=N above {done} to "
+                "continue it into a new version (the finished one is kept as it is)"
+            )
+        raise UserError(f"steps={stored.steps} is not above the {done} steps {checkpoint.ref} did")
+    init = Initialisation(
+        tensors,
+        meta["agent_extra"],
+        ALL_PARTS,
+        checkpoint,
+        reference=registry.reference_for(checkpoint),
+        in_place=registry.is_indexed(checkpoint) and not finished,
+    )
+    return stored, init

@@ -29,6 +29,12 @@ from skilltransfer.registry import Checkpoint, Registry
 from skilltransfer.replay import ReplayBuffer
 from skilltransfer.rollouts import RolloutLogger
 from skilltransfer.runlog import RunLog
+from skilltransfer.workflows.checks import (
+    check_can_save,
+    load_agent_state,
+    require_training_metadata,
+)
+from skilltransfer.workflows.signals import StopSignals
 
 TRAIN_FIELDS = [
     "env_steps",
@@ -116,6 +122,8 @@ class Initialisation:
     parts: tuple[str, ...]
     checkpoint: Checkpoint
     reference: str = ""  # how children record it: NAME@vN, or a path outside this registry
+    # a resume: continue the checkpoint's own version (else a new version, origin recorded)
+    in_place: bool = False
 
 
 def train(
@@ -128,7 +136,13 @@ def train(
     resume: bool = False,
     parent: str | None = None,
 ) -> Checkpoint:
-    """Train on `cfg.task` for `cfg.steps` env steps; save to the registry as `name`."""
+    """Train on `cfg.task` for `cfg.steps` env steps; save to the registry as `name`.
+
+    The name and the registry are checked before anything trains. SIGINT or SIGTERM stops the
+    run at the next step: it saves an incomplete checkpoint, says how to resume, and raises
+    KeyboardInterrupt.
+    """
+    check_can_save(Registry(cfg.get("registry")), name)
     trainer = Trainer(cfg, run_dir, name=name, arm=arm, init=init, resume=resume, parent=parent)
     try:
         checkpoint = trainer.run()
@@ -180,13 +194,17 @@ class Trainer:
 
         self.env_steps, self.episodes, self.version = 0, 0, None
         self.eval_history: list[dict] = []
+        self.resumed_from: str | None = None
         if init is not None:
-            self.agent.load_state(init.tensors, init.extra, init.parts)
+            load_agent_state(self.agent, init.checkpoint, init.tensors, init.extra, init.parts)
             if resume:
                 meta = init.checkpoint.metadata
                 self.env_steps, self.episodes = int(meta["env_steps"]), int(meta["episodes"])
                 self.eval_history = list(meta.get("eval_returns", []))
-                self.version = init.checkpoint.version
+                if init.in_place:
+                    self.version = init.checkpoint.version
+                else:  # finished, or from another registry: never written over
+                    self.resumed_from = init.reference
         last = self.eval_history[-1] if self.eval_history else {}
         self.wall_offset = float(last.get("wall_s") or 0.0)
         self.started = time.perf_counter()
@@ -231,12 +249,28 @@ class Trainer:
 
     # The loop -----------------------------------------------------------------------------
     def run(self) -> Checkpoint:
+        with StopSignals() as stop:
+            self.train_until(stop)
+            if stop.received:
+                self.close_window()  # never save weights that produced a NaN
+                checkpoint = self.save(final=False)
+                self.log.write(
+                    f"{stop.received} at step {self.env_steps}: saved {checkpoint.ref} "
+                    f"(incomplete); resume with: skilltransfer pretrain resume={checkpoint.ref}"
+                )
+                raise KeyboardInterrupt
+            self.close_window()
+            self.evaluate()
+            return self.save(final=True)
+
+    def train_until(self, stop: StopSignals) -> None:
+        """Step until the budget is spent or a stop signal arrives."""
         if self.env_steps == 0:
             self.evaluate()
         timestep = self.env.reset()
         obs, episode_return = self.flatten(timestep.observation), 0.0
         recording = self._begin_train_episode()
-        while self.env_steps < self.total_steps:
+        while self.env_steps < self.total_steps and not stop.received:
             action = self.agent.act(obs)
             if recording:
                 self.train_recorder.add_step(timestep, action)
@@ -258,9 +292,6 @@ class Trainer:
                 recording = self._begin_train_episode()
             self.log.advance(self.env_steps)
             self._scheduled_work()
-        self.close_window()
-        self.evaluate()
-        return self.save(final=True)
 
     def maybe_update(self) -> None:
         """`updates_per_step` SQL updates, once the buffer (and any prefill) is ready."""
@@ -371,6 +402,8 @@ class Trainer:
             "agent_extra": extra,
             "run_dir": str(self.run_dir.resolve()),
         }
+        if self.resumed_from is not None:
+            metadata["resumed_from"] = self.resumed_from
         checkpoint = self.registry.save(self.name, tensors, metadata, version=self.version)
         self.version = checkpoint.version
         if final:
@@ -395,6 +428,7 @@ def _write_json(path: Path, data: dict) -> None:
 
 def check_compatible(checkpoint: Checkpoint, specs: dict, task: str) -> None:
     """Refuse a checkpoint whose observation or action spec differs from the task's."""
+    require_training_metadata(checkpoint)
     meta = checkpoint.metadata
     theirs_act, ours_act = meta["action_spec"], specs["action_spec"]
     if list(theirs_act["shape"]) != list(ours_act["shape"]):

@@ -1,0 +1,183 @@
+"""What a run checks before its first step, and what a checkpoint must hold to be loaded.
+
+Everything a run needs at its end (a valid name, a writable registry, a run folder of its own)
+is checked before any training, so that no work is lost to a mistake found late. A checkpoint
+is hostile input even when its hashes agree (a forged folder named by path agrees with
+itself): its metadata must have the fields training reads, and its tensors must be exactly
+the ones its config implies, before any of them reaches the agent.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from skilltransfer.errors import UserError
+from skilltransfer.registry import Checkpoint, Registry, check_name
+
+# optimiser -> the network whose parameters it holds moments for
+_OPTIMISED = {"q_optim": "q", "sampler_optim": "sampler"}
+_SLOTS = ("step", "exp_avg", "exp_avg_sq")
+
+
+def check_run_folder(run_dir: Path) -> None:
+    """Refuse a run folder that already holds something: an earlier run is never overwritten."""
+    if run_dir.exists() and (not run_dir.is_dir() or any(run_dir.iterdir())):
+        held = sorted(p.name for p in run_dir.iterdir())[:4] if run_dir.is_dir() else []
+        shown = f" ({', '.join(held)}, ...)" if held else ""
+        raise UserError(
+            f"run folder {run_dir} is already in use{shown}; nothing of an earlier run is "
+            "overwritten: give a new hydra.run.dir=DIR (or leave it out for a fresh one)"
+        )
+
+
+def check_can_save(registry: Registry, name: str) -> None:
+    """The checkpoint name is valid and the registry takes a save: checked before step 1."""
+    check_name(name)
+    registry.check_writable()
+
+
+def require_training_metadata(checkpoint: Checkpoint, *, resume: bool = False) -> None:
+    """Refuse a checkpoint whose metadata lacks what training and evaluation read from it."""
+    meta = checkpoint.metadata
+    config = meta.get("config")
+    hidden = config.get("agent", {}).get("hidden") if isinstance(config, dict) else None
+    problems = []
+    if not isinstance(hidden, list) or not all(_is_int(h) and h > 0 for h in hidden):
+        problems.append("config.agent.hidden")
+    action = meta.get("action_spec")
+    if not isinstance(action, dict) or not isinstance(action.get("shape"), list):
+        problems.append("action_spec")
+    observation = meta.get("observation_spec")
+    if not isinstance(observation, list) or not all(
+        isinstance(o, dict) and isinstance(o.get("name"), str) and isinstance(o.get("shape"), list)
+        for o in observation
+    ):
+        problems.append("observation_spec")
+    if resume:
+        for key in ("env_steps", "episodes"):
+            if not _is_int(meta.get(key)) or meta[key] < 0:
+                problems.append(key)
+        if not isinstance(meta.get("agent_extra"), dict):
+            problems.append("agent_extra")
+        evals = meta.get("eval_returns", [])
+        if not isinstance(evals, list) or not all(isinstance(e, dict) for e in evals):
+            problems.append("eval_returns")
+    if problems:
+        raise UserError(
+            f"checkpoint {checkpoint.ref} ({checkpoint.path}) does not match its metadata: "
+            f"missing or malformed {', '.join(problems)}"
+        )
+
+
+def load_agent_state(
+    agent: Any,
+    checkpoint: Checkpoint,
+    tensors: dict[str, torch.Tensor],
+    extra: dict | None,
+    parts: tuple[str, ...],
+) -> None:
+    """`agent.load_state(...)`, after checking every tensor it will read against the agent.
+
+    The agent was built from the checkpoint's config, so a missing, extra or mis-shaped tensor
+    means the tensors do not match the metadata; so does optimiser state the agent cannot take.
+    """
+    own, _ = agent.state()
+    problem = _tensor_mismatch(agent, own, tensors, extra, parts)
+    if problem is None:
+        try:
+            agent.load_state(tensors, extra, parts)
+        except (KeyError, IndexError, TypeError, ValueError, RuntimeError, RecursionError) as error:
+            problem = f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"
+    if problem is not None:
+        raise UserError(
+            f"checkpoint {checkpoint.ref} ({checkpoint.path}): its tensors do not match its "
+            f"metadata ({problem})"
+        )
+
+
+def _tensor_mismatch(
+    agent: Any,
+    own: dict[str, torch.Tensor],
+    tensors: dict[str, torch.Tensor],
+    extra: dict | None,
+    parts: tuple[str, ...],
+) -> str | None:
+    """What differs between the tensors a load reads and those the agent has; None if nothing."""
+    for part in parts:
+        if part in _OPTIMISED:
+            problem = _optimiser_mismatch(agent, part, tensors, extra)
+        else:
+            prefix = part + "/"
+            want = {k: v for k, v in own.items() if k.startswith(prefix)}
+            have = {k: v for k, v in tensors.items() if k.startswith(prefix)}
+            problem = _compare(want, have)
+        if problem is not None:
+            return problem
+    if {"q_optim", "sampler_optim"} <= set(parts):
+        problem = _compare({"generator": own["generator"]}, {"generator": tensors.get("generator")})
+        if problem is not None:
+            return problem
+        if not _is_int((extra or {}).get("updates")):
+            return "agent_extra.updates is not an integer"
+    return None
+
+
+def _optimiser_mismatch(
+    agent: Any, name: str, tensors: dict[str, torch.Tensor], extra: dict | None
+) -> str | None:
+    params = [p.shape for p in agent.modules()[_OPTIMISED[name]].parameters()]
+    have = {k: v for k, v in tensors.items() if k.split("/", 1)[0] == name}
+    if have:  # all moments or none (an optimiser that never stepped saves none)
+        want = {}
+        for index, shape in enumerate(params):
+            want[f"{name}/{index}/step"] = torch.empty(())
+            want[f"{name}/{index}/exp_avg"] = torch.empty(shape)
+            want[f"{name}/{index}/exp_avg_sq"] = torch.empty(shape)
+        problem = _compare(want, have)
+        if problem is not None:
+            return problem
+    groups = (extra or {}).get("param_groups", {})
+    group = groups.get(name) if isinstance(groups, dict) else None
+    if not (
+        isinstance(group, list)
+        and len(group) == 1
+        and isinstance(group[0], dict)
+        and all(_is_number(group[0].get(k)) for k in ("lr", "eps"))
+        and isinstance(group[0].get("betas"), list)
+        and len(group[0]["betas"]) == 2
+        and all(_is_number(b) for b in group[0]["betas"])
+        and group[0].get("params") == list(range(len(params)))
+    ):
+        return f"agent_extra.param_groups.{name} is not the state of this optimiser"
+    return None
+
+
+def _compare(want: dict[str, torch.Tensor], have: dict[str, Any]) -> str | None:
+    missing = sorted(set(want) - set(have))
+    if missing:
+        return f"no tensor {missing[0]!r}"
+    unexpected = sorted(set(have) - set(want))
+    if unexpected:
+        return f"unexpected tensor {unexpected[0]!r}"
+    for key, ours in want.items():
+        theirs = have[key]
+        if not isinstance(theirs, torch.Tensor):
+            return f"no tensor {key!r}"
+        if theirs.shape != ours.shape:
+            return (
+                f"{key!r} has shape {tuple(theirs.shape)}, the config implies {tuple(ours.shape)}"
+            )
+        if theirs.dtype != ours.dtype:
+            return f"{key!r} is {theirs.dtype}, expected {ours.dtype}"
+    return None
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)

@@ -1,0 +1,39 @@
+"""Turning Ctrl-C and `kill` into a clean stop: a training run saves what it has, then exits."""
+
+from __future__ import annotations
+
+import signal
+import threading
+from types import FrameType
+from typing import Any
+
+_NAMES = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}
+
+
+class StopSignals:
+    """While active, the first SIGINT or SIGTERM only sets `received` (the signal's name).
+
+    The training loop checks it once per step and stops there, at a consistent point; a second
+    signal raises KeyboardInterrupt at once, for a user who will not wait for the save. Outside
+    the main thread (where handlers cannot be installed) signals keep their usual effect.
+    """
+
+    def __init__(self) -> None:
+        self.received: str | None = None
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            for number in _NAMES:
+                self._previous[number] = signal.signal(number, self._handle)
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        for number, handler in self._previous.items():
+            signal.signal(number, handler)
+        self._previous.clear()
+
+    def _handle(self, number: int, frame: FrameType | None) -> None:
+        if self.received is not None:
+            raise KeyboardInterrupt
+        self.received = _NAMES.get(number, f"signal {number}")
