@@ -77,34 +77,52 @@ class Index:
 
         Any SQLite error inside the block becomes one UserError naming `reindex`.
         """
+        for path in (self.path.parent, self.path):  # lstat: a link is never followed
+            if os.path.islink(path):
+                raise UserError(
+                    f"{path} is a symbolic link; the registry never follows links in its own "
+                    "folders (remove the link, and look at what it points to)"
+                )
         if not create and not self.path.exists():
             yield None
             return
+        writable = create or (
+            os.access(self.path.parent, os.W_OK) and os.access(self.path, os.W_OK)
+        )
+        conn = self._open(create, writable)
         try:
-            conn = sqlite3.connect(
-                self._uri(create), uri=True, timeout=LOCK_TIMEOUT_S, isolation_level=None
-            )
-        except sqlite3.Error as error:
-            raise UserError(f"cannot open the registry index {self.path}: {error}") from None
-        try:
-            ready = self._prepare(conn, create)
+            try:
+                ready = self._prepare(conn, create)
+            except sqlite3.OperationalError:
+                if not writable or create:
+                    raise
+                # Writable by its permissions, yet not (a read-only mount, an immutable file).
+                conn.close()
+                conn = self._open(create, writable=False)
+                ready = self._prepare(conn, create)
             yield conn if ready else None
         except sqlite3.Error as error:
             raise self.error(error) from None
         finally:
             conn.close()
 
-    def _uri(self, create: bool) -> str:
+    def _open(self, create: bool, writable: bool) -> sqlite3.Connection:
         uri = self.path.as_uri()
         if create:
-            return uri + "?mode=rwc"
-        if os.access(self.path.parent, os.W_OK) and os.access(self.path, os.W_OK):
-            return uri + "?mode=rw"
-        # A read-only registry: WAL readers need to create index.sqlite-shm, which they cannot.
-        # With no pending log (the last writer checkpointed it), the file alone is the truth.
-        wal = self.path.with_name(self.path.name + "-wal")
-        pending = wal.exists() and wal.stat().st_size > 0
-        return uri + ("?mode=ro" if pending else "?mode=ro&immutable=1")
+            uri += "?mode=rwc"
+        elif writable:
+            uri += "?mode=rw"
+        else:
+            # A read-only registry: WAL readers need to create index.sqlite-shm, which they
+            # cannot. With no pending log (the last writer checkpointed it) the file alone is
+            # the truth, and SQLite may read it as immutable.
+            wal = self.path.with_name(self.path.name + "-wal")
+            pending = wal.exists() and wal.stat().st_size > 0
+            uri += "?mode=ro" if pending else "?mode=ro&immutable=1"
+        try:
+            return sqlite3.connect(uri, uri=True, timeout=LOCK_TIMEOUT_S, isolation_level=None)
+        except sqlite3.Error as error:
+            raise UserError(f"cannot open the registry index {self.path}: {error}") from None
 
     def error(self, error: sqlite3.Error) -> UserError:
         """The one-line error for an SQLite failure."""
