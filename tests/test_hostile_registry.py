@@ -545,7 +545,8 @@ PERIODIC_SAVER = """
 import sys, time, pathlib, torch
 from skilltransfer.provenance import provenance
 from skilltransfer.registry import Registry
-root, start, seed, saves = sys.argv[1], pathlib.Path(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+root, start = sys.argv[1], pathlib.Path(sys.argv[2])
+seed, saves = int(sys.argv[3]), int(sys.argv[4])
 registry = Registry(root)
 provenance()
 pathlib.Path(f"{start}.ready-{seed}").touch()
