@@ -93,8 +93,8 @@ def load_agent_state(
             problem = f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"
     if problem is not None:
         raise UserError(
-            f"checkpoint {checkpoint.ref} ({checkpoint.path}): its tensors do not match its "
-            f"metadata ({problem})"
+            f"checkpoint {checkpoint.ref} ({checkpoint.path}) does not match its metadata: "
+            f"its tensors are not the ones its config implies ({problem})"
         )
 
 

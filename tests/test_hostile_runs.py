@@ -1,0 +1,335 @@
+"""Training runs under hostile and careless use: resumes that would write over a checkpoint,
+reused run folders, problems only the end of a run would meet, interruptions, and checkpoints
+whose tensors do not match their metadata.
+
+Each case ends in one clean line before any training, or is handled safely; nothing saved is
+rewritten and nothing of an earlier run is overwritten.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from hostile_support import Outside, assert_one_line_error, run_cli, tree
+from safetensors.torch import save as save_safetensors
+
+from skilltransfer import cli
+from skilltransfer.registry import Registry
+from skilltransfer.registry.folder import sha256
+
+TINY = ["train.min_replay=40", "eval.interval=50", "eval.episodes=1", "train.log_interval=50"]
+
+
+@pytest.fixture(scope="module")
+def trained_once(tmp_path_factory):
+    """`base@v1` trained once for the module (as conftest's `pretrained` does, 100 steps)."""
+    folder = tmp_path_factory.mktemp("trained")
+    previous = os.getcwd()
+    os.chdir(folder)
+    try:
+        argv = ["pretrain", "task=multigoal", "name=base", "hydra.run.dir=pre", "steps=100"]
+        argv.append(f"registry={folder / 'checkpoints'}")
+        assert cli.main([*argv, *TINY]) == 0
+    finally:
+        os.chdir(previous)
+    return folder
+
+
+@pytest.fixture
+def pretrained(workdir, trained_once):
+    """This test's own copy of the module's registry and run folder, in its workdir."""
+    for name in ("checkpoints", "pre"):
+        shutil.copytree(trained_once / name, workdir / name, symlinks=True)
+    return workdir
+
+
+@pytest.fixture
+def outside(tmp_path_factory):
+    folder = Outside(tmp_path_factory.mktemp("outside") / "files")
+    yield folder
+    assert folder.untouched(), "a file outside the registry and run folder was touched"
+
+
+def frozen(registry: Registry) -> dict[str, dict[str, str]]:
+    """Every checkpoint folder's files, byte for byte: what no case may change."""
+    return {c.ref: tree(c.path) for c in registry.list()}
+
+
+def pretrain(capsys, *args: str) -> tuple[int, str, str]:
+    return run_cli(capsys, "pretrain", "task=multigoal", *TINY, *args)
+
+
+# --------------------------------------------------------------------------------- resume
+
+
+def test_resume_with_conflicting_keys_is_refused_naming_them(pretrained, capsys, outside):
+    registry = Registry()
+    before = frozen(registry)
+    code, _, err = run_cli(
+        capsys, "pretrain", "task=multigoal_single", "steps=300", "name=x", "resume=base",
+        "hydra.run.dir=r1",
+    )  # fmt: skip
+    assert_one_line_error(code, err, "task=multigoal_single", "name=x", "conflict")
+    assert frozen(registry) == before and not Path("r1").exists()
+
+
+def test_a_finished_checkpoint_continues_into_a_new_version(pretrained, capsys, outside):
+    registry = Registry()
+    before = frozen(registry)
+    code, _, err = run_cli(capsys, "pretrain", "resume=base", "hydra.run.dir=r1")
+    assert_one_line_error(code, err, "finished its 100 steps", "steps=N above 100")
+    # Keys that repeat the checkpoint's own values are no conflict.
+    code, _, err = run_cli(
+        capsys, "pretrain", "resume=base", "task=multigoal", "steps=150", "hydra.run.dir=r2"
+    )
+    assert code == 0, err
+    assert {ref: frozen(registry)[ref] for ref in before} == before  # v1 byte for byte
+    continued = registry.resolve("base")
+    assert continued.ref == "base@v2" and continued.metadata["resumed_from"] == "base@v1"
+    assert continued.metadata["env_steps"] == 150 and continued.metadata["complete"] is True
+
+
+def test_a_checkpoint_from_another_registry_resumes_into_a_new_version(
+    pretrained, tmp_path_factory, capsys, outside
+):
+    here = Registry()
+    before = frozen(here)
+    # The same NAME@vN in another registry, copied out and resumed by its path.
+    other = tmp_path_factory.mktemp("other")
+    code, _, err = pretrain(
+        capsys, "name=base", "steps=100", f"registry={other / 'reg'}", "hydra.run.dir=o1"
+    )
+    assert code == 0, err
+    copy = other / "copied"
+    shutil.copytree(other / "reg" / "base" / "v1", copy)
+    code, _, err = run_cli(capsys, "pretrain", f"resume={copy}", "steps=150", "hydra.run.dir=r1")
+    assert code == 0, err
+    assert frozen(here) == {**before, "base@v2": frozen(here)["base@v2"]}
+    continued = here.resolve("base@v2")
+    assert continued.metadata["resumed_from"] == str(copy)
+    assert continued.metadata["env_steps"] == 150
+
+
+# ------------------------------------------------------------------------------ run folders
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["pretrain", "task=multigoal", "steps=60", *TINY],
+        ["pretrain", "resume=base", "steps=150", *TINY],
+        ["finetune", "--from", "base", "task=multigoal_single", "steps=60", *TINY],
+        ["evaluate", "--from", "base", "task=multigoal", "episodes=1"],
+        ["compare-transfer", "--from", "base", "task=multigoal_single", "seeds=1", "steps=60"],
+    ],
+    ids=["pretrain", "resume", "finetune", "evaluate", "compare-transfer"],
+)
+def test_a_reused_run_folder_is_refused_before_anything_runs(pretrained, capsys, outside, argv):
+    registry = Registry()
+    before, folder = frozen(registry), tree(pretrained / "pre")
+    code, _, err = run_cli(capsys, *argv, "hydra.run.dir=pre")
+    assert_one_line_error(code, err, "run folder", "already in use", "hydra.run.dir")
+    assert tree(pretrained / "pre") == folder and frozen(registry) == before
+
+
+# ------------------------------------------------------------- what the end of a run needs
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["name=my model"], "invalid checkpoint name"),
+        (["name=../escape"], "invalid checkpoint name"),
+        (["registry=/proc/reg"], "cannot write to the registry"),
+        (["registry=/dev/null/reg"], "registry"),
+    ],
+    ids=["space in name", "path as name", "unwritable registry", "file as registry"],
+)
+def test_what_the_save_needs_is_checked_before_step_one(workdir, capsys, outside, args, fragment):
+    started = time.monotonic()
+    code, _, err = pretrain(capsys, "steps=100000", "hydra.run.dir=r", *args)
+    assert_one_line_error(code, err, fragment)
+    assert time.monotonic() - started < 30  # refused at once, not after 100000 steps
+    assert not (workdir / "r" / "metrics.csv").exists()
+
+
+def test_a_registry_from_the_environment_is_checked_too(workdir, capsys, outside, monkeypatch):
+    monkeypatch.setenv("SKILLTRANSFER_REGISTRY", "/proc/reg")
+    code, _, err = pretrain(capsys, "steps=100000", "hydra.run.dir=r")
+    assert_one_line_error(code, err, "/proc/reg")
+
+
+def test_a_damaged_index_is_found_before_training(pretrained, capsys, outside):
+    registry = Registry()
+    registry.index_path.write_bytes(b"garbage " * 1000)
+    for suffix in ("-wal", "-shm"):
+        Path(str(registry.index_path) + suffix).unlink(missing_ok=True)
+    code, _, err = pretrain(capsys, "steps=100000", "hydra.run.dir=r")
+    assert_one_line_error(code, err, "reindex")
+    assert (pretrained / "checkpoints" / "base" / "v1" / "weights.safetensors").is_file()
+
+
+# ------------------------------------------------------------------------------ interrupts
+
+
+@pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM], ids=["INT", "TERM"])
+def test_an_interrupted_run_saves_a_resumable_checkpoint_and_says_how(
+    workdir, capsys, outside, signal_number
+):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "skilltransfer.cli", "pretrain", "task=multigoal", "steps=100000",
+         "name=long", "threads=1", "hydra.run.dir=r1", *TINY],
+        stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )  # fmt: skip
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if line.startswith("step 100 "):  # past an evaluation and some updates
+            break
+    proc.send_signal(signal_number)
+    rest = proc.stderr.read()
+    proc.wait(timeout=60)
+    assert proc.returncode == 130, "".join(lines) + rest
+    assert "Traceback" not in rest
+    assert "saved long@v1 (incomplete); resume with: skilltransfer pretrain resume=long@v1" in rest
+
+    registry = Registry()
+    interrupted = registry.resolve("long")
+    done = interrupted.metadata["env_steps"]
+    assert interrupted.metadata["complete"] is False and done >= 100
+    code, _, err = run_cli(
+        capsys, "pretrain", "resume=long@v1", f"steps={done + 60}", "hydra.run.dir=r2"
+    )
+    assert code == 0, err
+    finished = registry.resolve("long")
+    assert finished.ref == "long@v1" and finished.metadata["complete"] is True
+    assert finished.metadata["env_steps"] == done + 60
+    # a resumed run refills train.min_replay (40) transitions, then updates again
+    assert finished.metadata["updates"] == interrupted.metadata["updates"] + 60 - 39
+
+
+# ------------------------------------------------ checkpoints that do not match their metadata
+
+
+def forge(source: Path, target: Path, change) -> Path:
+    """A copy of a checkpoint folder with its tensors or metadata changed, hashes made to agree."""
+    from safetensors.torch import load_file
+
+    tensors = load_file(source / "weights.safetensors")
+    metadata = json.loads((source / "metadata.json").read_text())
+    tensors, metadata = change(tensors, metadata)
+    target.mkdir(parents=True)
+    weights = save_safetensors(tensors)
+    (target / "weights.safetensors").write_bytes(weights)
+    metadata["files"] = {"weights.safetensors": sha256(weights)}
+    metadata["file_bytes"] = {"weights.safetensors": len(weights)}
+    metadata["complete"] = False  # resumable
+    (target / "metadata.json").write_text(json.dumps(metadata))
+    return target
+
+
+def drop_key(tensors, metadata):
+    tensors.pop(next(k for k in tensors if k.startswith("sampler/")))
+    return tensors, metadata
+
+
+def reshape(tensors, metadata):
+    key = next(k for k in tensors if k.startswith("q/") and tensors[k].dim() == 2)
+    tensors[key] = torch.zeros(tensors[key].shape[0] + 1, tensors[key].shape[1])
+    return tensors, metadata
+
+
+def extra_key(tensors, metadata):
+    tensors["q/surprise"] = torch.zeros(3)
+    return tensors, metadata
+
+
+def wrong_dtype(tensors, metadata):
+    key = next(k for k in tensors if k.startswith("q/"))
+    tensors[key] = tensors[key].double()
+    return tensors, metadata
+
+
+def hidden_sizes(tensors, metadata):
+    metadata["config"]["agent"]["hidden"] = [7, 7]
+    return tensors, metadata
+
+
+def no_config(tensors, metadata):
+    del metadata["config"]
+    return tensors, metadata
+
+
+def bad_moments(tensors, metadata):
+    key = next(k for k in tensors if k.startswith("q_optim/") and k.endswith("exp_avg"))
+    tensors[key] = torch.zeros(1)  # would broadcast silently into the real moments
+    return tensors, metadata
+
+
+def bad_param_groups(tensors, metadata):
+    metadata["agent_extra"]["param_groups"]["q_optim"] = [{"lr": "fast"}]
+    return tensors, metadata
+
+
+def deep_extra(tensors, metadata):
+    nested: list = []
+    for _ in range(50):
+        nested = [nested]
+    metadata["agent_extra"] = {"param_groups": nested, "updates": 1}
+    return tensors, metadata
+
+
+def nan_weights(tensors, metadata):
+    key = next(k for k in tensors if k.startswith("sampler/"))
+    tensors[key] = torch.full_like(tensors[key], float("nan"))
+    return tensors, metadata
+
+
+FORGERIES = {
+    "missing tensor": (drop_key, "does not match its metadata"),
+    "mis-shaped tensor": (reshape, "does not match its metadata"),
+    "unexpected tensor": (extra_key, "does not match its metadata"),
+    "wrong dtype": (wrong_dtype, "does not match its metadata"),
+    "hidden sizes": (hidden_sizes, "does not match its metadata"),
+    "no config": (no_config, "does not match its metadata"),
+    "non-finite weights": (nan_weights, "non-finite weights"),
+}
+RESUME_ONLY = {
+    "optimiser moments": (bad_moments, "does not match its metadata"),
+    "param groups": (bad_param_groups, "does not match its metadata"),
+    "nested extra": (deep_extra, "does not match its metadata"),
+}
+COMMANDS = {
+    "finetune": ["finetune", "--from", "{path}", "task=multigoal_single", "steps=60", *TINY],
+    "evaluate": ["evaluate", "--from", "{path}", "task=multigoal", "episodes=1"],
+    "resume": ["pretrain", "resume={path}", "steps=150"],
+}
+CASES = [(command, name) for name in FORGERIES for command in COMMANDS] + [
+    ("resume", name) for name in RESUME_ONLY
+]
+
+
+@pytest.mark.parametrize("command, forgery", CASES, ids=[f"{c}-{f}" for c, f in CASES])
+def test_a_checkpoint_that_does_not_match_its_metadata_is_refused(
+    pretrained, tmp_path_factory, capsys, outside, command, forgery
+):
+    change, fragment = {**FORGERIES, **RESUME_ONLY}[forgery]
+    registry = Registry()
+    before = frozen(registry)
+    folder = forge(
+        pretrained / "checkpoints" / "base" / "v1", tmp_path_factory.mktemp("forged") / "f", change
+    )
+    argv = [a.replace("{path}", str(folder)) for a in COMMANDS[command]]
+    code, _, err = run_cli(capsys, *argv, "hydra.run.dir=r")
+    assert_one_line_error(code, err, fragment)
+    assert frozen(registry) == before
+    assert not (pretrained / "r" / "metrics.csv").exists()
