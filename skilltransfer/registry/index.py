@@ -129,7 +129,8 @@ class Index:
         if "locked" in str(error) or "busy" in str(error):
             return UserError(
                 f"the registry index {self.path} stayed locked by another process for "
-                f"{LOCK_TIMEOUT_S:.0f} s ({error}); try again"
+                f"{LOCK_TIMEOUT_S:.0f} s ({error}); try again, or if no other skilltransfer is "
+                "running, rebuild it with `skilltransfer checkpoints reindex`"
             )
         return UserError(f"the registry index {self.path} is unusable ({error}); {REINDEX_HINT}")
 
