@@ -32,7 +32,7 @@ from hostile_support import (
 from safetensors.torch import save as save_safetensors
 
 from skilltransfer.errors import UserError
-from skilltransfer.registry import Registry, housekeeping, store
+from skilltransfer.registry import Registry, commits, housekeeping, store
 from skilltransfer.registry.folder import sha256
 
 
@@ -444,7 +444,8 @@ def test_a_full_disk_is_one_line_and_changes_nothing(registry, saved, outside, m
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
         real(path, data)
 
-    monkeypatch.setattr(store, "write_new_file", full_disk)
+    monkeypatch.setattr(store, "write_new_file", full_disk)  # the weights
+    monkeypatch.setattr(commits, "write_new_file", full_disk)  # the metadata, under the lock
     before = tree(registry.root)
     for version in (None, 2):
         with pytest.raises(UserError, match="No space left on device.*nothing in the registry"):
@@ -491,13 +492,13 @@ def test_a_save_that_fails_inside_its_transaction_undoes_its_moves(registry, sav
             raise RuntimeError(f"fault at {point}")
 
     before = tree(registry.root / "walker")
-    store._fault_hook = fail_here
+    commits._fault_hook = fail_here
     try:
         with pytest.raises(RuntimeError, match="fault at"):
             version = None if point == "renamed" else 2
             registry.save("walker", {"q/net.0.weight": torch.ones(3, 2)}, {}, version=version)
     finally:
-        store._fault_hook = None
+        commits._fault_hook = None
     assert tree(registry.root / "walker") == before  # v2 back in place, no v3 left behind
     assert contents(registry) == saved
 

@@ -114,7 +114,7 @@ np.load("x.npy", allow_pickle=False)
 
 def test_no_code_path_unpickles():
     files = [p for d in SOURCE_DIRS if (REPO / d).is_dir() for p in (REPO / d).rglob("*.py")]
-    assert any(p.name == "registry.py" for p in files)  # the scan sees the package
+    assert any(p.name == "store.py" and p.parent.name == "registry" for p in files)  # sees it
     found = []
     for path in files:
         found += unpickling_uses(path.read_text(), str(path.relative_to(REPO)))

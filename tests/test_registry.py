@@ -330,13 +330,13 @@ def test_periodic_replace_keeps_one_version_and_readers_never_see_a_mix(registry
 KILLED_SAVER = """
 import sys, time, pathlib, torch
 from skilltransfer import registry as reg
-from skilltransfer.registry import store
+from skilltransfer.registry import commits
 root, point, marker, version = sys.argv[1], sys.argv[2], pathlib.Path(sys.argv[3]), sys.argv[4]
 def stop_here(name, path):
     if name == point:
         marker.write_text(str(path))
         time.sleep(120)  # the test kills us here
-store._fault_hook = stop_here
+commits._fault_hook = stop_here
 version = None if version == "new" else int(version)
 reg.Registry(root).save("skill", {"w": torch.full((8,), 2.0)}, {"env_steps": 2}, version=version)
 """

@@ -24,7 +24,14 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from skilltransfer.errors import UserError
-from skilltransfer.registry.folder import METADATA_FILE, is_real_dir, metadata_sha256
+from skilltransfer.registry.folder import (
+    METADATA_FILE,
+    UnsafeFile,
+    is_real_dir,
+    metadata_sha256,
+    read_metadata,
+    sha256,
+)
 from skilltransfer.registry.index import Row
 from skilltransfer.registry.references import NAME_RE
 
@@ -115,7 +122,7 @@ class Internal:
                 found.append((int(match.group(1)), entry))
         return found
 
-    def recover(self, name: str, rows: dict[int, Row], folder_of) -> None:
+    def recover(self, name: str, rows: dict[int, Row]) -> None:
         """Repair what a crashed replace of `name` left behind. Call holding the write lock.
 
         The index is the truth: of a version's folder and its previous copies, the one whose
@@ -126,7 +133,7 @@ class Internal:
             row = rows.get(version)
             with contextlib.suppress(FileNotFoundError):
                 if row is not None:
-                    final = folder_of(name, version)
+                    final = version_folder(self.root, name, version)
                     if metadata_sha256(final) != row.metadata_sha256 and (
                         metadata_sha256(candidate) == row.metadata_sha256
                     ):
@@ -144,6 +151,11 @@ class Internal:
 
 
 # ------------------------------------------------------------------------ the checkpoint folders
+
+
+def version_folder(root: Path, name: str, version: int) -> Path:
+    """Where version `version` of `name` lives: ROOT/NAME/vN."""
+    return root / name / f"v{version}"
 
 
 def disk_versions(root: Path, name: str) -> list[int]:
@@ -169,6 +181,33 @@ def checkpoint_folders(root: Path) -> Iterator[tuple[str, int, Path]]:
             match = _VERSION_DIR_RE.fullmatch(entry.name)
             if match and is_real_dir(entry) and os.path.lexists(entry / METADATA_FILE):
                 yield top.name, int(match.group(1)), entry
+
+
+def rows_from_folders(internal: Internal) -> tuple[list[Row], list[str], dict[str, int]]:
+    """What `reindex` rebuilds the index from: (rows, folders skipped and why, highest version
+    of each name seen on disk, previous copies included)."""
+    rows, skipped, seen = [], [], {}
+    for name, version, folder in checkpoint_folders(internal.root):
+        seen[name] = max(seen.get(name, 0), version)
+        try:
+            data, metadata = read_metadata(folder)
+        except UnsafeFile as problem:
+            skipped.append(f"{folder}: {problem}")
+            continue
+        if metadata.get("name") != name or metadata.get("version") != version:
+            skipped.append(
+                f"{folder}: its {METADATA_FILE} names {metadata.get('name')!r} "
+                f"version {metadata.get('version')!r}"
+            )
+            continue
+        rows.append(Row(name, version, 1, data.decode("utf-8"), sha256(data)))
+    previous = internal.existing_area("previous")
+    pattern = re.compile(rf"({NAME_RE.pattern})@v([1-9][0-9]*)\.[0-9a-f]{{12}}")
+    for entry in previous.iterdir() if previous is not None else ():
+        if match := pattern.fullmatch(entry.name):
+            name, version = match.group(1), int(match.group(2))
+            seen[name] = max(seen.get(name, 0), version)
+    return rows, skipped, seen
 
 
 def require_real_dir_or_absent(path: Path) -> None:

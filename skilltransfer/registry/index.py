@@ -9,6 +9,7 @@ SQLite error reaches the user as one line that says so. Writers take the write l
 from __future__ import annotations
 
 import contextlib
+import difflib
 import os
 import sqlite3
 import time
@@ -19,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from skilltransfer.errors import UserError
+from skilltransfer.registry.folder import UnsafeFile, parse_metadata
 
 # Bump when the index schema changes; an older skilltransfer refuses a newer index.
 INDEX_FORMAT = 1
@@ -39,6 +41,16 @@ class Row:
     revision: int  # bumped by every replace, so readers can tell that a version changed
     metadata_text: str
     metadata_sha256: str
+
+    def metadata(self) -> dict[str, Any]:
+        """The metadata.json this row vouches for; a UserError naming `reindex` if unreadable."""
+        try:
+            return parse_metadata(self.metadata_text.encode())
+        except UnsafeFile:
+            raise UserError(
+                f"the registry index holds unreadable metadata for {self.name}@v{self.version}; "
+                + REINDEX_HINT
+            ) from None
 
 
 class Transaction:
@@ -202,6 +214,31 @@ class Index:
         if not isinstance(last, int):
             raise UserError(f"the registry index {self.path} is unusable; {REINDEX_HINT}")
         return max([last, *versions])
+
+    def not_found(
+        self,
+        conn: sqlite3.Connection,
+        name: str,
+        version: int | None,
+        *,
+        action: str,
+        ref: str | None = None,
+    ) -> UserError:
+        """The error for a missing name or version, listing what does exist."""
+        ref = ref or f"{name}@v{version}"
+        versions = self.versions(conn, name)
+        if versions:
+            shown = ", ".join(f"v{v}" for v in versions)
+            return UserError(f"cannot {action} checkpoint '{ref}': {name} has versions {shown}")
+        names = self.names(conn)
+        if not names:
+            root = self.path.parent.parent
+            return UserError(f"unknown checkpoint '{ref}': the registry at {root} is empty")
+        close = difflib.get_close_matches(name, names, n=3, cutoff=0.5)
+        if close:
+            return UserError(f"unknown checkpoint '{ref}'; did you mean {', '.join(close)}?")
+        shown = ", ".join(names[:12]) + (", ..." if len(names) > 12 else "")
+        return UserError(f"unknown checkpoint '{ref}'; the registry has {shown}")
 
     def _row(self, values: tuple[Any, ...]) -> Row:
         row = Row(*values)

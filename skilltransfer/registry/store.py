@@ -24,39 +24,33 @@ This module stores tensors and metadata only; it never imports the agent or any 
 from __future__ import annotations
 
 import contextlib
-import difflib
-import json
 import os
 import sqlite3
 import time
-from collections.abc import Callable, Iterator, Mapping
-from datetime import datetime, timezone
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from skilltransfer.errors import UserError
 from skilltransfer.provenance import provenance
+from skilltransfer.registry.commits import commit_new, commit_replace, remove_version
 from skilltransfer.registry.folder import (
     METADATA_FILE,
     WEIGHTS_FILE,
     UnsafeFile,
     check_folder,
-    dump_json,
-    fsync_dir,
     non_finite_tensor,
-    parse_metadata,
     read_metadata,
     serialize,
     sha256,
-    stamp,
     write_new_file,
 )
 from skilltransfer.registry.housekeeping import (
     Internal,
     checkpoint_folders,
     delete,
-    disk_versions,
-    require_real_dir_or_absent,
+    rows_from_folders,
+    version_folder,
 )
 from skilltransfer.registry.index import REINDEX_HINT, Index, Row
 from skilltransfer.registry.references import (
@@ -69,13 +63,6 @@ from skilltransfer.registry.references import (
 
 if TYPE_CHECKING:
     import torch
-
-#: Tests set this to stop a save at a named point and kill the process there, to check that a
-#: crash never leaves a half checkpoint visible. It is called as hook(point, folder) at:
-#: "staged" (files written to the temporary folder, nothing locked or committed), "renamed"
-#: (new version's folder in place, lock held, index not committed) and "swapping" (a replace
-#: with the old folder moved aside and the new one not yet in place). None in normal use.
-_fault_hook: Callable[[str, Path], None] | None = None
 
 
 class Registry:
@@ -136,8 +123,10 @@ class Registry:
             staging = self._internal.new_staging_folder(name)
             write_new_file(staging / WEIGHTS_FILE, weights)
             if version is None:
-                return self._commit_new(name, staging, base)
-            return self._commit_replace(name, version, staging, base)
+                version, stored = commit_new(self._index, self._internal, name, staging, base)
+            else:
+                stored = commit_replace(self._index, self._internal, name, version, staging, base)
+            return self._checkpoint(name, version, stored)
         except OSError as error:
             raise UserError(
                 f"cannot save {name} in the registry at {self.root}: {_os_reason(error)}; "
@@ -162,87 +151,6 @@ class Registry:
         with self._index.connect(create=True) as conn:
             assert conn is not None
             self._index.fetch_all(conn)  # a damaged index fails here, naming `reindex`
-
-    def _commit_new(self, name: str, staging: Path, base: dict[str, Any]) -> Checkpoint:
-        _fault("staged", staging)
-        with self._index.connect(create=True) as conn, self._index.write(conn) as tx:
-            assert conn is not None
-            self._recover(conn, name)
-            # Above everything known: a lost index must not hand out a number again.
-            known = [v for v, _ in self._internal.previous_copies(name)]
-            known += disk_versions(self.root, name)
-            version = max([self._index.last_version(conn, name), *known]) + 1
-            now = _now()
-            final = self._folder(name, version)
-            text = dump_json(stamp(base, name, version, created=now, updated=now, path=final))
-            write_new_file(staging / METADATA_FILE, text.encode())
-            fsync_dir(staging)
-            require_real_dir_or_absent(final.parent)
-            final.parent.mkdir(exist_ok=True)
-            tx.rename(staging, final)
-            fsync_dir(final.parent)
-            _fault("renamed", final)
-            tx.execute(
-                "INSERT INTO names (name, last_version) VALUES (?, ?) "
-                "ON CONFLICT (name) DO UPDATE SET last_version = excluded.last_version",
-                (name, version),
-            )
-            tx.execute(
-                "INSERT INTO checkpoints (name, version, revision, metadata, metadata_sha256)"
-                " VALUES (?, ?, 1, ?, ?)",
-                (name, version, text, sha256(text.encode())),
-            )
-        return self._checkpoint(name, version, json.loads(text))  # as stored
-
-    def _commit_replace(
-        self, name: str, version: int, staging: Path, base: dict[str, Any]
-    ) -> Checkpoint:
-        with self._index.connect(create=True) as conn:
-            assert conn is not None
-            old = self._replaceable(conn, name, version)
-            final = self._folder(name, version)
-            created = _decode(old).get("created", _now())
-            text = dump_json(
-                stamp(base, name, version, created=created, updated=_now(), path=final)
-            )
-            write_new_file(staging / METADATA_FILE, text.encode())
-            fsync_dir(staging)
-            _fault("staged", staging)
-
-            previous = self._internal.area("previous") / self._internal.previous_name(name, version)
-            with self._index.write(conn) as tx:
-                self._recover(conn, name)
-                self._replaceable(conn, name, version)  # still there, still unfinished
-                require_real_dir_or_absent(final.parent)
-                if os.path.lexists(final):
-                    tx.rename(final, previous)
-                _fault("swapping", final)
-                tx.rename(staging, final)
-                fsync_dir(final.parent)
-                tx.execute(
-                    "UPDATE checkpoints SET revision = revision + 1, metadata = ?, "
-                    "metadata_sha256 = ? WHERE name = ? AND version = ?",
-                    (text, sha256(text.encode()), name, version),
-                )
-        # Committed: the old copy is garbage. Its folder name is ours alone, so deleting it
-        # outside the lock cannot touch another writer's files.
-        delete(previous)
-        return self._checkpoint(name, version, json.loads(text))  # as stored
-
-    def _replaceable(self, conn: sqlite3.Connection, name: str, version: int) -> Row:
-        row = self._index.fetch(conn, name, version)
-        if row is None:
-            raise self._not_found(conn, name, version, action="replace")
-        if _decode(row).get("complete") is True:
-            raise UserError(
-                f"{name}@v{version} is a finished checkpoint and is never rewritten; "
-                "save a new version instead"
-            )
-        return row
-
-    def _recover(self, conn: sqlite3.Connection, name: str) -> None:
-        rows = {row.version: row for row in self._index.fetch_all(conn, name)}
-        self._internal.recover(name, rows, self._folder)
 
     def remove(self, ref: str, *, force: bool = False) -> Checkpoint:
         """Delete a checkpoint from the index and the disk; its version number is not reused.
@@ -289,29 +197,10 @@ class Registry:
                 )
 
     def _remove(self, checkpoint: Checkpoint) -> None:
-        name, version = checkpoint.name, checkpoint.version
-        final = self._folder(name, version)
-        trash = None
         try:
-            with self._index.connect(create=True) as conn, self._index.write(conn) as tx:
-                assert conn is not None
-                if self._index.fetch(conn, name, version) is None:
-                    raise self._not_found(conn, name, version, action="remove")
-                tx.execute(
-                    "DELETE FROM checkpoints WHERE name = ? AND version = ?", (name, version)
-                )
-                require_real_dir_or_absent(final.parent)
-                if os.path.lexists(final):
-                    trash = self._internal.area("trash") / os.urandom(16).hex()
-                    tx.rename(final, trash)
-                # Tidy NAME/ once its last version is gone; under the lock, because a writer
-                # creates NAME/ just before renaming its new version into it.
-                with contextlib.suppress(OSError):
-                    final.parent.rmdir()
+            remove_version(self._index, self._internal, checkpoint.name, checkpoint.version)
         except OSError as error:
             raise UserError(f"cannot remove {checkpoint.ref}: {_os_reason(error)}") from None
-        if trash is not None:
-            delete(trash)
 
     # ----------------------------------------------------------------------------- reading
 
@@ -331,11 +220,11 @@ class Registry:
             if version is None:
                 versions = self._index.versions(conn, name)
                 if not versions:
-                    raise self._not_found(conn, name, None, action="find", ref=ref)
+                    raise self._index.not_found(conn, name, None, action="find", ref=ref)
                 version = versions[-1]
             row = self._index.fetch(conn, name, version)
             if row is None:
-                raise self._not_found(conn, name, version, action="find", ref=ref)
+                raise self._index.not_found(conn, name, version, action="find", ref=ref)
         return self._checkpoint_from_row(row)
 
     def load(self, ref: str) -> tuple[dict[str, torch.Tensor], Checkpoint]:
@@ -430,27 +319,10 @@ class Registry:
         Run it while nothing else writes to the registry. Version numbers stay retired: every
         version the old index (if readable) or the disk knows is remembered as allocated.
         """
-        rows, skipped = [], []
+        rows, skipped, seen = rows_from_folders(self._internal)
         last = self._index.readable_last_versions()
-        for name, version, folder in checkpoint_folders(self.root):
+        for name, version in seen.items():
             last[name] = max(last.get(name, 0), version)
-            try:
-                data, metadata = read_metadata(folder)
-            except UnsafeFile as problem:
-                skipped.append(f"{folder}: {problem}")
-                continue
-            if metadata.get("name") != name or metadata.get("version") != version:
-                skipped.append(
-                    f"{folder}: its {METADATA_FILE} names {metadata.get('name')!r} "
-                    f"version {metadata.get('version')!r}"
-                )
-                continue
-            rows.append(Row(name, version, 1, data.decode("utf-8", "replace"), sha256(data)))
-        previous = self._internal.existing_area("previous")
-        for entry in previous.iterdir() if previous is not None else ():
-            name, at, rest = entry.name.partition("@v")
-            if at and NAME_RE.fullmatch(name) and rest.split(".")[0].isdigit():
-                last[name] = max(last.get(name, 0), int(rest.split(".")[0]))
         self._internal.area("staging")  # refuses a .registry that is a link
         self._index.rebuild(rows, last)
         return [f"{r.name}@v{r.version}" for r in rows], skipped
@@ -525,7 +397,7 @@ class Registry:
             return self._index.fetch(conn, name, version) if conn is not None else None
 
     def _folder(self, name: str, version: int) -> Path:
-        return self.root / name / f"v{version}"
+        return version_folder(self.root, name, version)
 
     def _indexed(self, checkpoint: Checkpoint) -> bool:
         return _same_path(checkpoint.path, self._folder(checkpoint.name, checkpoint.version))
@@ -535,7 +407,7 @@ class Registry:
         return Checkpoint(name, version, path, {**metadata, "path": str(path)})
 
     def _checkpoint_from_row(self, row: Row) -> Checkpoint:
-        return self._checkpoint(row.name, row.version, _decode(row))
+        return self._checkpoint(row.name, row.version, row.metadata())
 
     def _resolve_path(self, ref: str, folder: Path) -> Checkpoint:
         folder = folder.absolute()
@@ -568,41 +440,6 @@ class Registry:
             )
         return Checkpoint(name, version, folder, {**metadata, "path": str(folder)})
 
-    def _not_found(
-        self,
-        conn: sqlite3.Connection,
-        name: str,
-        version: int | None,
-        *,
-        action: str,
-        ref: str | None = None,
-    ) -> UserError:
-        """The error for a missing name or version, listing what does exist."""
-        ref = ref or f"{name}@v{version}"
-        versions = self._index.versions(conn, name)
-        if versions:
-            shown = ", ".join(f"v{v}" for v in versions)
-            return UserError(f"cannot {action} checkpoint '{ref}': {name} has versions {shown}")
-        names = self._index.names(conn)
-        if not names:
-            return UserError(f"unknown checkpoint '{ref}': the registry at {self.root} is empty")
-        close = difflib.get_close_matches(name, names, n=3, cutoff=0.5)
-        if close:
-            return UserError(f"unknown checkpoint '{ref}'; did you mean {', '.join(close)}?")
-        shown = ", ".join(names[:12]) + (", ..." if len(names) > 12 else "")
-        return UserError(f"unknown checkpoint '{ref}'; the registry has {shown}")
-
-
-def _decode(row: Row) -> dict[str, Any]:
-    """A row's metadata; a UserError naming `reindex` if the index holds something else."""
-    try:
-        return parse_metadata(row.metadata_text.encode())
-    except UnsafeFile:
-        raise UserError(
-            f"the registry index holds unreadable metadata for {row.name}@v{row.version}; "
-            + REINDEX_HINT
-        ) from None
-
 
 def _os_reason(error: OSError) -> str:
     """'No space left on device (/path)': an OSError as a short phrase."""
@@ -612,12 +449,3 @@ def _os_reason(error: OSError) -> str:
 
 def _same_path(a: Path, b: Path) -> bool:
     return os.path.realpath(a) == os.path.realpath(b)
-
-
-def _now() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="seconds")
-
-
-def _fault(point: str, path: Path) -> None:
-    if _fault_hook is not None:
-        _fault_hook(point, path)
