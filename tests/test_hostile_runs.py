@@ -288,6 +288,16 @@ def deep_extra(tensors, metadata):
     return tensors, metadata
 
 
+def agent_value_as_text(tensors, metadata):
+    metadata["config"]["agent"]["alpha"] = "hot"
+    return tensors, metadata
+
+
+def steps_as_text(tensors, metadata):
+    metadata["config"]["steps"] = "many"
+    return tensors, metadata
+
+
 def nan_weights(tensors, metadata):
     key = next(k for k in tensors if k.startswith("sampler/"))
     tensors[key] = torch.full_like(tensors[key], float("nan"))
@@ -301,12 +311,14 @@ FORGERIES = {
     "wrong dtype": (wrong_dtype, "does not match its metadata"),
     "hidden sizes": (hidden_sizes, "does not match its metadata"),
     "no config": (no_config, "does not match its metadata"),
+    "agent value as text": (agent_value_as_text, "does not match its metadata"),
     "non-finite weights": (nan_weights, "non-finite weights"),
 }
 RESUME_ONLY = {
     "optimiser moments": (bad_moments, "does not match its metadata"),
     "param groups": (bad_param_groups, "does not match its metadata"),
     "nested extra": (deep_extra, "does not match its metadata"),
+    "steps as text": (steps_as_text, "does not match its metadata"),
 }
 COMMANDS = {
     "finetune": ["finetune", "--from", "{path}", "task=multigoal_single", "steps=60", *TINY],

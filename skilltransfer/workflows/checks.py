@@ -14,6 +14,7 @@ from typing import Any
 
 import torch
 
+from skilltransfer.agent.sql import SQLConfig
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry, check_name
 
@@ -65,11 +66,51 @@ def require_training_metadata(checkpoint: Checkpoint, *, resume: bool = False) -
         evals = meta.get("eval_returns", [])
         if not isinstance(evals, list) or not all(isinstance(e, dict) for e in evals):
             problems.append("eval_returns")
+    if isinstance(config, dict) and isinstance(config.get("agent"), dict):
+        defaults = SQLConfig().to_dict()
+        problems += [f"config.{p}" for p in _type_mismatches(config["agent"], defaults, "agent.")]
     if problems:
         raise UserError(
             f"checkpoint {checkpoint.ref} ({checkpoint.path}) does not match its metadata: "
             f"missing or malformed {', '.join(problems)}"
         )
+
+
+def check_config_types(checkpoint: Checkpoint, reference: dict) -> None:
+    """Refuse a checkpoint whose config gives a key of `reference` a value of another type."""
+    problems = _type_mismatches(checkpoint.metadata.get("config") or {}, reference, "")
+    if problems:
+        raise UserError(
+            f"checkpoint {checkpoint.ref} ({checkpoint.path}) does not match its metadata: "
+            f"its config has the wrong type for {', '.join(problems[:5])}"
+        )
+
+
+def _type_mismatches(values: dict, reference: dict, prefix: str) -> list[str]:
+    """Keys present in both whose values are of different kinds (ints and floats alike)."""
+    found = []
+    for key, expected in reference.items():
+        if key not in values or values[key] is None or expected is None:
+            continue
+        value = values[key]
+        if isinstance(expected, dict):
+            if not isinstance(value, dict):
+                found.append(prefix + key)
+            else:
+                found += _type_mismatches(value, expected, f"{prefix}{key}.")
+        elif _kind(value) != _kind(expected):
+            found.append(prefix + key)
+    return found
+
+
+def _kind(value: Any) -> str:
+    if isinstance(value, bool):
+        return "bool"
+    if isinstance(value, int | float):
+        return "number"
+    if isinstance(value, str):
+        return "str"
+    return "list" if isinstance(value, list | tuple) else "dict" if isinstance(value, dict) else "?"
 
 
 def load_agent_state(

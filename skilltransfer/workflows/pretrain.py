@@ -15,7 +15,11 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from skilltransfer.config import load_config, save_config
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Registry
-from skilltransfer.workflows.checks import check_run_folder, require_training_metadata
+from skilltransfer.workflows.checks import (
+    check_config_types,
+    check_run_folder,
+    require_training_metadata,
+)
 from skilltransfer.workflows.train import Initialisation, split_from, train
 
 ALL_PARTS = ("q", "q_target", "sampler", "q_optim", "sampler_optim")
@@ -43,8 +47,11 @@ def resume(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, Initialis
     registry = Registry(cfg.registry)
     tensors, checkpoint = registry.load(cfg.resume)
     require_training_metadata(checkpoint, resume=True)
+    current = OmegaConf.to_container(cfg, resolve=True)
+    check_config_types(checkpoint, current)
     meta = checkpoint.metadata
-    stored = OmegaConf.create(meta["config"])
+    # Keys the checkpoint's (older) config lacks take today's defaults; its own values win.
+    stored = OmegaConf.merge(OmegaConf.create(current), OmegaConf.create(meta["config"]))
     conflicts = []
     for override in overrides:
         key = override.split("=", 1)[0].lstrip("+~")
