@@ -325,9 +325,15 @@ COMMANDS = {
     "evaluate": ["evaluate", "--from", "{path}", "task=multigoal", "episodes=1"],
     "resume": ["pretrain", "resume={path}", "steps=150"],
 }
-CASES = [(command, name) for name in FORGERIES for command in COMMANDS] + [
-    ("resume", name) for name in RESUME_ONLY
+# Every command meets the forgeries that all loads share; the others, whose check is the same
+# code whichever command runs it, each through one command in turn.
+SHARED = ("missing tensor", "no config", "non-finite weights")
+CASES = [(command, name) for name in SHARED for command in COMMANDS]
+CASES += [
+    (list(COMMANDS)[i % len(COMMANDS)], name)
+    for i, name in enumerate(n for n in FORGERIES if n not in SHARED)
 ]
+CASES += [("resume", name) for name in RESUME_ONLY]
 
 
 @pytest.mark.parametrize("command, forgery", CASES, ids=[f"{c}-{f}" for c, f in CASES])

@@ -171,8 +171,11 @@ def disk_versions(root: Path, name: str) -> list[int]:
 
 
 def checkpoint_folders(root: Path) -> Iterator[tuple[str, int, Path]]:
-    """(name, version, folder) of every NAME/vN/ with a metadata.json; links are skipped."""
-    if not is_real_dir(root):
+    """(name, version, folder) of every NAME/vN/ with a metadata.json; links are skipped.
+
+    The root itself may be a link (a registry kept on another disk): that is the user's choice.
+    """
+    if not root.is_dir():
         return
     for top in sorted(root.iterdir()):
         if not NAME_RE.fullmatch(top.name) or not is_real_dir(top):
