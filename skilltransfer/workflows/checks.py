@@ -18,9 +18,8 @@ from skilltransfer.agent.sql import SQLConfig
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry, check_name
 
-# optimiser -> the network whose parameters it holds moments for
-_OPTIMISED = {"q_optim": "q", "sampler_optim": "sampler"}
-_SLOTS = ("step", "exp_avg", "exp_avg_sq")
+# An optimiser part is named for its network: "q_optim" holds Adam moments of "q"'s parameters.
+_OPTIM_SUFFIX = "_optim"
 
 
 def check_run_folder(run_dir: Path) -> None:
@@ -148,7 +147,7 @@ def _tensor_mismatch(
 ) -> str | None:
     """What differs between the tensors a load reads and those the agent has; None if nothing."""
     for part in parts:
-        if part in _OPTIMISED:
+        if part.endswith(_OPTIM_SUFFIX):
             problem = _optimiser_mismatch(agent, part, tensors, extra)
         else:
             prefix = part + "/"
@@ -169,7 +168,10 @@ def _tensor_mismatch(
 def _optimiser_mismatch(
     agent: Any, name: str, tensors: dict[str, torch.Tensor], extra: dict | None
 ) -> str | None:
-    params = [p.shape for p in agent.modules()[_OPTIMISED[name]].parameters()]
+    network = agent.modules().get(name.removesuffix(_OPTIM_SUFFIX))
+    if network is None:
+        return f"no network for optimiser state {name!r}"
+    params = [p.shape for p in network.parameters()]
     have = {k: v for k, v in tensors.items() if k.split("/", 1)[0] == name}
     if have:  # all moments or none (an optimiser that never stepped saves none)
         want = {}
