@@ -486,7 +486,7 @@ def test_a_real_write_error_is_one_line_and_changes_nothing(registry, saved, out
 
 
 @pytest.mark.parametrize("point", ["renamed", "swapping"])
-def test_a_save_that_fails_inside_its_transaction_undoes_its_moves(registry, saved, point):
+def test_a_save_that_fails_inside_its_transaction_undoes_its_moves(registry, saved, outside, point):
     def fail_here(name, path):
         if name == point:
             raise RuntimeError(f"fault at {point}")
