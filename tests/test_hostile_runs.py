@@ -351,3 +351,14 @@ def test_a_checkpoint_that_does_not_match_its_metadata_is_refused(
     assert_one_line_error(code, err, fragment)
     assert frozen(registry) == before
     assert not (pretrained / "r" / "metrics.csv").exists()
+
+
+def test_an_os_error_anywhere_in_a_command_is_one_line(workdir, capsys, outside, monkeypatch):
+    from skilltransfer.commands import tasks
+
+    def disk_full(argv):
+        raise OSError(28, "No space left on device", str(workdir / "runs" / "x.csv"))
+
+    monkeypatch.setattr(tasks, "main", disk_full)
+    code, _, err = run_cli(capsys, "tasks")
+    assert_one_line_error(code, err, "No space left on device", "x.csv")
