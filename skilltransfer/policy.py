@@ -20,6 +20,7 @@ from skilltransfer.agent import SQLConfig, make_agent
 from skilltransfer.envs import ObservationFlattener
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry
+from skilltransfer.workflows.checks import load_agent_state
 
 # What acting needs; the optimiser state stays on disk.
 NETWORKS = ("q", "q_target", "sampler")
@@ -120,5 +121,5 @@ def load_policy(
         raise UserError(f"{checkpoint.ref}'s agent config does not load: {error}") from None
     act_dim = int(np.prod(meta["action_spec"]["shape"]))
     agent = make_agent(int(meta["observation_dim"]), act_dim, config, seed=seed, device=device)
-    agent.load_state(tensors, parts=NETWORKS)
+    load_agent_state(agent, checkpoint, tensors, None, NETWORKS)  # tensors checked first
     return Policy(agent, checkpoint)

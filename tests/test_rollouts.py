@@ -468,6 +468,7 @@ def test_replay_without_imageio_ffmpeg_is_a_user_error(tmp_path, monkeypatch):
 # --- cost -----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # a wall-clock bound: meaningful on a quiet machine only (benchmarks/ has more)
 def test_writing_costs_a_small_fraction_of_a_millisecond_per_step(tmp_path):
     env = make_env("cheetah_run", 0)
     actions = np.random.default_rng(0).uniform(-1, 1, (1000, 6))

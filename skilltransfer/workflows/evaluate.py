@@ -22,6 +22,7 @@ from skilltransfer.policy import load_policy
 from skilltransfer.provenance import provenance
 from skilltransfer.registry import Registry
 from skilltransfer.rollouts import RolloutLogger
+from skilltransfer.workflows.checks import check_run_folder
 from skilltransfer.workflows.train import (
     check_compatible,
     setup_torch,
@@ -42,6 +43,7 @@ def main(argv: list[str]) -> int:
         task = Registry(registry or None).resolve(refs[0]).metadata["task"]
         overrides = [f"task={task}", *overrides]
     cfg, run_dir = load_config("evaluate", overrides)
+    check_run_folder(run_dir)
     device = setup_torch(cfg)
     policy = load_policy(refs[0], cfg.registry, seed=cfg.seed, device=device)
     checkpoint = policy.checkpoint

@@ -15,6 +15,7 @@ from skilltransfer.config import load_config, save_config
 from skilltransfer.envs import ObservationFlattener, make_env
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry
+from skilltransfer.workflows.checks import check_run_folder
 from skilltransfer.workflows.train import (
     Initialisation,
     check_compatible,
@@ -67,6 +68,7 @@ def run(ref: str, overrides: list[str]) -> Checkpoint:
     """Compose the finetune config from `key=value` overrides and train from `ref`: the CLI's
     and `skilltransfer.finetune`'s one path."""
     cfg, run_dir = load_config("finetune", overrides)
+    check_run_folder(run_dir)
     init = prepare(ref, cfg, overrides)
     save_config(cfg, run_dir)
     source = init.reference
