@@ -19,7 +19,7 @@ TINY = [
 ]
 
 
-def test_compare_transfer_sweep_report_and_rebuild(pretrained, capfd, capsys):
+def test_compare_transfer_sweep_report_and_rebuild(pretrained, capfd):
     argv = [
         "compare-transfer",
         "--from",
@@ -82,7 +82,7 @@ def test_compare_transfer_sweep_report_and_rebuild(pretrained, capfd, capsys):
     assert main(["compare-transfer", "--runs", str(cmp / "runs"), "hydra.run.dir=again"]) == 0
     assert (pretrained / "again" / "metrics.json").read_bytes() == live["metrics.json"]
     assert main(["compare-transfer", "--runs", str(cmp / "runs"), f"out={cmp}"]) == 2
-    assert "already in use" in capsys.readouterr().err
+    assert "already in use" in capfd.readouterr().err
     assert {p.name: p.read_bytes() for p in cmp.iterdir() if p.is_file()} == live
 
 
