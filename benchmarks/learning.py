@@ -2,7 +2,7 @@
 
     python benchmarks/learning.py [--tasks T ...] [--seeds N] [--steps S] [--jobs J]
                                   [--label NAME] [--out DIR] [OVERRIDE ...]
-    python benchmarks/learning.py --report-only [--out DIR]
+    python benchmarks/learning.py --report-only [--out DIR] [--eval-modes EPISODES]
 
 Training goes through compare-transfer's launcher (Hydra's multirun with compare_job, arm
 scratch): joblib on this machine, or SLURM with `hydra/launcher=slurm`, so a cluster runs the
@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import json
 import shlex
 import sys
@@ -64,6 +65,14 @@ def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--registry", type=Path, default=REPO / "runs" / "learning-registry")
     parser.add_argument("--report-only", action="store_true")
+    parser.add_argument(
+        "--eval-modes",
+        type=int,
+        default=0,
+        metavar="EPISODES",
+        help="evaluate each finished run's checkpoint on EPISODES fresh episodes, deterministic "
+        "(xi = 0) and stochastic, into its folder's eval_modes.json (needs --registry)",
+    )
     args, overrides = parser.parse_known_args(argv)
     bad = [o for o in overrides if "=" not in o]
     if bad:
@@ -104,6 +113,33 @@ def train(args: argparse.Namespace, overrides: list[str]) -> None:
             print(f"learning: {len(failed)} runs of {task} failed", file=sys.stderr)
 
 
+def evaluate_modes(out: Path, registry: Path, episodes: int) -> None:
+    """Deterministic against stochastic evaluation of every finished run's final checkpoint,
+    on the same fresh episodes (environment seed 20000 + i), into `eval_modes.json`."""
+    from skilltransfer.envs import ObservationFlattener, make_env
+    from skilltransfer.episodes import run_episode
+    from skilltransfer.policy import load_policy
+
+    for run_json in sorted((out / "runs").glob("*/*/*/run.json")):
+        info = json.loads(run_json.read_text())
+        target = run_json.parent / "eval_modes.json"
+        if "checkpoint" not in info or target.exists():
+            continue
+        result: dict = {"checkpoint": info["checkpoint"], "episodes": episodes}
+        for mode, deterministic in (("deterministic", True), ("stochastic", False)):
+            policy = load_policy(info["checkpoint"], registry, seed=0)
+            returns = []
+            for i in range(episodes):
+                env = make_env(info["task"], seed=20_000 + i)
+                flatten = ObservationFlattener(env.observation_spec())
+                act = functools.partial(policy.act, deterministic=deterministic)
+                returns.append(run_episode(env, flatten, act).return_)
+            result[mode] = {"mean": float(np.mean(returns)), "returns": returns}
+        target.write_text(json.dumps(result, indent=2))
+        det, sto = result["deterministic"]["mean"], result["stochastic"]["mean"]
+        print(f"learning: {run_json.parent.name}: {det:.1f} deterministic, {sto:.1f} stochastic")
+
+
 # Reading runs -----------------------------------------------------------------------------
 def read_eval(path: Path) -> dict[str, np.ndarray]:
     with path.open(newline="") as f:
@@ -128,6 +164,8 @@ def load_runs(out: Path) -> dict[str, dict[str, list[dict]]]:
         extra = [p for p in folder.name.split(ITEM_SEP) if p and not p.startswith("seed=")]
         variant = " ".join([label, *extra])
         run = {"seed": info["seed"], "eval": read_eval(folder / "eval.csv"), "dir": folder}
+        if (folder / "eval_modes.json").exists():
+            run["modes"] = json.loads((folder / "eval_modes.json").read_text())
         if (folder / "metrics.csv").exists():
             run["metrics"] = read_eval(folder / "metrics.csv")
         found[task][variant].append(run)
@@ -188,6 +226,11 @@ def summarise(task: str, variant: str, runs: list[dict]) -> dict:
         walls = [r["eval"]["wall_s"][-1] for r in runs if "wall_s" in r["eval"]]
         if walls:
             row["wall_min"] = float(np.mean(walls) / 60)
+        modes = [r["modes"] for r in runs if "modes" in r]
+        if modes:
+            row["final_deterministic"] = float(np.mean([m["deterministic"]["mean"] for m in modes]))
+            row["final_stochastic"] = float(np.mean([m["stochastic"]["mean"] for m in modes]))
+            row["modes_runs"] = len(modes)
         for key in ("q_gap", "particle_std", "saturation"):
             _, diag = aligned(runs, key)
             if diag.size and np.isfinite(diag).any():
@@ -337,6 +380,21 @@ def report(out: Path) -> dict:
                 + f" | {num('final_over_best')} | {num('wall_min', 1)} | {num('q_gap_final', 1)}"
                 f" | {num('particle_std_final')} | {num('saturation_final')} |"
             )
+    moded = [r for r in rows if "final_deterministic" in r]
+    if moded:
+        lines += [
+            "",
+            "Deterministic (xi = 0) against stochastic evaluation of each run's final checkpoint,",
+            "on the same fresh episodes (`--eval-modes N`; mean over runs of each run's mean):",
+            "",
+            "| task | variant | runs | deterministic | stochastic |",
+            "| --- | --- | --- | --- | --- |",
+        ]
+        lines += [
+            f"| {r['task']} | {r['variant']} | {r['modes_runs']} | "
+            f"{r['final_deterministic']:.1f} | {r['final_stochastic']:.1f} |"
+            for r in moded
+        ]
     lines += ["", *[f"![{task}]({task}.png)" for task in sorted(found)], ""]
     out.mkdir(parents=True, exist_ok=True)
     (out / "README.md").write_text("\n".join(lines))
@@ -349,6 +407,8 @@ def main(argv: list[str] | None = None) -> int:
     args, overrides = parse(sys.argv[1:] if argv is None else argv)
     if not args.report_only:
         train(args, overrides)
+    if args.eval_modes:
+        evaluate_modes(args.out, args.registry, args.eval_modes)
     report(args.out)
     return 0
 

@@ -1,0 +1,61 @@
+"""benchmarks/learning.py's report: tables and figures from run folders (no training here)."""
+
+import csv
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SPEC = importlib.util.spec_from_file_location(
+    "learning_benchmark", Path(__file__).resolve().parent.parent / "benchmarks" / "learning.py"
+)
+learning = importlib.util.module_from_spec(SPEC)
+SPEC.loader.exec_module(learning)
+
+FIELDS = ["env_steps", "return_mean", "return_std", "episodes", "wall_s", "q_eval",
+          "return_discounted", "q_gap", "particle_std", "saturation"]  # fmt: skip
+
+
+def fake_run(root: Path, variant: str, seed: int, curve: list[float], finished: bool = True):
+    folder = root / "runs" / "cheetah_run" / "wave" / f"{variant}__seed={seed}"
+    folder.mkdir(parents=True)
+    with (folder / "eval.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, FIELDS)
+        writer.writeheader()
+        for i, value in enumerate(curve):
+            writer.writerow({
+                "env_steps": i * 10_000, "return_mean": value, "return_std": 0, "episodes": 5,
+                "wall_s": 60.0 * i, "q_eval": value / 10, "return_discounted": value / 12,
+                "q_gap": value / 60, "particle_std": 0.3, "saturation": 0.5,
+            })  # fmt: skip
+    info = {"seed": seed, "task": "cheetah_run"}
+    if finished:
+        info["checkpoint"] = f"x@v{seed + 1}"
+    (folder / "run.json").write_text(json.dumps(info))
+
+
+def test_report_tables_mean_sd_iqm_sag_and_anchor(tmp_path):
+    curves = {0: [0, 50, 100, 150, 200, 180, 190, 170, 160, 150, 120],
+              1: [0, 40, 90, 120, 150, 160, 170, 180, 170, 160, 150],
+              2: [0, 60, 80, 100, 130, 140, 150, 160, 170, 180, 190]}  # fmt: skip
+    for seed, curve in curves.items():
+        fake_run(tmp_path, "agent.tau=0.005", seed, curve)
+    fake_run(tmp_path, "agent.tau=0.005", 3, [0, 1], finished=False)  # stopped: left out
+    rows = learning.report(tmp_path)["rows"]
+    (row,) = rows
+    assert row["seeds"] == [0, 1, 2]
+    at_100k = np.array([c[10] for c in curves.values()])
+    assert row["100000"]["mean"] == pytest.approx(at_100k.mean())
+    assert row["100000"]["sd"] == pytest.approx(at_100k.std(ddof=1))
+    assert row["100000"]["iqm"] == pytest.approx(at_100k.mean())  # 3 seeds: IQM keeps all
+    low, high = row["100000"]["iqm_ci"]
+    assert at_100k.min() <= low <= high <= at_100k.max()
+    mean_curve = np.mean(list(curves.values()), axis=0)
+    assert row["final_over_best"] == pytest.approx(mean_curve[-1] / mean_curve.max())
+    assert row["wall_min"] == pytest.approx(10.0)
+    text = (tmp_path / "README.md").read_text()
+    assert "| cheetah_run | **SAC anchor** | 59 +- 3 |" in text  # from the anchors CSV
+    assert "wave agent.tau=0.005" in text
+    assert (tmp_path / "cheetah_run.png").stat().st_size > 10_000
