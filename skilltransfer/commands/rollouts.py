@@ -120,13 +120,16 @@ def main(argv: list[str]) -> int:
     camera: int | str = int(args.camera) if args.camera.lstrip("-").isdigit() else args.camera
     from tqdm import tqdm
 
-    # Rendering takes about as long as the episodes did: show frames done and time left.
-    with tqdm(desc="rendering", unit="frame", file=sys.stderr, dynamic_ncols=True) as bar:
+    # Rendering takes about as long as the episodes did: show frames done and time left. The
+    # bar opens at the first frame, after every check of the file, so an error stays one line.
+    bars: list[tqdm] = []
 
-        def progress(done: int, total: int) -> None:
-            bar.total = total
-            bar.update(done - bar.n)
+    def progress(done: int, total: int) -> None:
+        if not bars:
+            bars.append(tqdm(total=total, desc="rendering", unit="frame", file=sys.stderr))
+        bars[0].update(done - bars[0].n)
 
+    try:
         out = rollouts.replay_video(
             args.path,
             args.video,
@@ -137,5 +140,8 @@ def main(argv: list[str]) -> int:
             fps=args.fps,
             progress=progress,
         )
+    finally:
+        for bar in bars:
+            bar.close()
     print(f"wrote {out}")
     return 0
