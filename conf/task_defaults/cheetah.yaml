@@ -9,6 +9,12 @@
 #   scale  300: 0.3 -> 75.8 (10k) -> 64.0 at 20k
 # uniform random actions on the same evaluation seed: 23.6. Full table:
 # benchmarks/results/reward_scale_cheetah_run_any.json
+#
+# Target updates on cheetah_run, 100k steps, seeds 0-2, deterministic eval (5 episodes every
+# 5k; docs/results/learning/, `python benchmarks/learning.py --tasks cheetah_run
+# --label wave1 'agent.tau=0,0.005'`): hard copy every 1000 updates 135 +- 52 at 100k, no sag
+# in the mean curve (final/best 1.00); Polyak tau 0.005 81 +- 39 (final/best 0.83), with Q above
+# the discounted return collected whenever a seed collapsed. The hard copy stays.
 agent:
   reward_scale: 30.0
 steps: 100000
