@@ -1,0 +1,10 @@
+- +task_defaults=cheetah
+- task=cheetah_run
+- arm=scratch
+- seed=2
+- steps=100000
+- jobs=2
+- threads=1
+- rollouts.eval=False
+- registry=/work/main/runs/learning-registry
+- agent.tau=0.005
