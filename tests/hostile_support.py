@@ -11,6 +11,8 @@ from __future__ import annotations
 import hashlib
 import os
 import stat
+import subprocess
+import sys
 from pathlib import Path
 
 import torch
@@ -82,3 +84,13 @@ def contents(registry: Registry) -> dict[str, tuple[float, str]]:
         metadata = (loaded.path / "metadata.json").read_bytes()
         found[loaded.ref] = (float(tensors["q/net.0.weight"].flatten()[0]), metadata)
     return found
+
+
+def cli_in_child(*argv: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+    """The CLI in a child process: a hang fails the test instead of stalling the suite."""
+    return subprocess.run(
+        [sys.executable, "-m", "skilltransfer.cli", *argv],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )

@@ -24,6 +24,7 @@ import torch
 from hostile_support import (
     Outside,
     assert_one_line_error,
+    cli_in_child,
     contents,
     run_cli,
     save_simple,
@@ -55,16 +56,6 @@ def saved(registry: Registry) -> dict:
     save_simple(registry, "walker", 2.0)
     save_simple(registry, "cheetah", 3.0)
     return contents(registry)
-
-
-def cli_in_child(*argv: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
-    """The CLI in a child process: a hang fails the test instead of stalling the suite."""
-    return subprocess.run(
-        [sys.executable, "-m", "skilltransfer.cli", *argv],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
 
 
 # ------------------------------------------------------------------- links and foreign files

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zstandard
-from hostile_support import Outside, assert_one_line_error, run_cli
+from hostile_support import Outside, assert_one_line_error, cli_in_child, run_cli
 from mcap.data_stream import RecordBuilder
 from mcap.reader import make_reader
 from mcap.records import Chunk, DataEnd, Footer, Header
@@ -90,15 +90,6 @@ def write_mcap(path: Path, metadata: dict[str, str], messages: list[tuple[str, b
             out.add_message(channels[topic], number, data, number)
         out.finish()
     return path
-
-
-def cli_in_child(*argv: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "skilltransfer.cli", *argv],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
 
 
 # ------------------------------------------------------------------- files that are not files
