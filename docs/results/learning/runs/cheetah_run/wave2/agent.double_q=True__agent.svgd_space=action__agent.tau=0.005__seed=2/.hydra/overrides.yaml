@@ -1,0 +1,12 @@
+- +task_defaults=cheetah
+- task=cheetah_run
+- arm=scratch
+- seed=2
+- steps=50000
+- jobs=2
+- threads=1
+- rollouts.eval=False
+- registry=/work/main/runs/learning-registry
+- agent.tau=0.005
+- agent.double_q=True
+- agent.svgd_space=action
