@@ -126,8 +126,10 @@ def evaluate_modes(out: Path, registry: Path, episodes: int) -> None:
         if "checkpoint" not in info or target.exists():
             continue
         result: dict = {"checkpoint": info["checkpoint"], "episodes": episodes}
+        # one load: deterministic acting draws no noise, so the stochastic pass starts from
+        # the same generator state as a freshly loaded policy
+        policy = load_policy(info["checkpoint"], registry, seed=0)
         for mode, deterministic in (("deterministic", True), ("stochastic", False)):
-            policy = load_policy(info["checkpoint"], registry, seed=0)
             returns = []
             for i in range(episodes):
                 env = make_env(info["task"], seed=20_000 + i)

@@ -19,6 +19,7 @@ from skilltransfer.options import option
 
 TRANSFERS = ("all", "sampler", "q")
 DEVICES_HELP = "cpu | cuda | cuda:N | auto (CUDA when available)"
+REGISTRY_HELP = "registry root; else $SKILLTRANSFER_REGISTRY, else ./checkpoints"
 
 
 @dataclass
@@ -51,9 +52,7 @@ class TrainCommon:
     task: str = option(MISSING, "task name (see `skilltransfer tasks`)")
     seed: int = option(0, "seed of the agent, the replay and the environments", ge=0)
     steps: int = option(10_000, "environment steps", ge=1)
-    registry: str | None = option(
-        None, "registry root; else $SKILLTRANSFER_REGISTRY, else ./checkpoints"
-    )
+    registry: str | None = option(None, REGISTRY_HELP)
     device: str = option("cpu", DEVICES_HELP)
     threads: int = option(0, "torch threads; 0 = the free cores, divided by parallel jobs", ge=0)
     train: TrainSection = option(factory=TrainSection)
@@ -120,9 +119,7 @@ class EvaluateConfig:
     seed: int = option(0, "environment and policy seed", ge=0)
     episodes: int = option(10, "episodes", ge=1)
     deterministic: bool = option(False, "freeze the noise; stochastic shows every mode")
-    registry: str | None = option(
-        None, "registry root; else $SKILLTRANSFER_REGISTRY, else ./checkpoints"
-    )
+    registry: str | None = option(None, REGISTRY_HELP)
     device: str = option("cpu", DEVICES_HELP)
     threads: int = option(0, "torch threads; 0 = the free cores", ge=0)
     rollouts: EvaluateRollouts = option(factory=EvaluateRollouts)
