@@ -82,6 +82,11 @@ class FinetuneConfig(TrainCommon):
     prefill_episodes: int = option(
         0, "episodes of the pretrained policy before the first update", ge=0
     )
+    q_recentre: bool = option(
+        False,
+        "shift the transferred Q by the constant that zeroes its mean soft Bellman error on "
+        "the transitions collected before the first update",
+    )
 
 
 @dataclass

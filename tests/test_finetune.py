@@ -102,3 +102,19 @@ def test_finetune_user_errors(pretrained, capsys):
     assert "needs task=TASK" in capsys.readouterr().err
     assert main(["finetune", "--from", "base", "task=multigoal", "transfer=most"]) == 2
     assert "transfer=most is out of range; valid: one of all, sampler, q" in capsys.readouterr().err
+
+
+def test_q_recentre_shifts_the_transferred_q_once(pretrained, capsys):
+    argv = ["finetune", "--from", "base", "task=multigoal", "q_recentre=true"]
+    assert (
+        main([*argv, "hydra.run.dir=ft", "steps=30", "train.min_replay=20", "eval.episodes=1"]) == 0
+    )
+    run = json.loads((pretrained / "ft" / "run.json").read_text())
+    shift = run["q_shift"]
+    assert isinstance(shift, float) and shift != 0.0
+    assert f"shifted the transferred Q by {shift:+.4g}" in capsys.readouterr().err
+    # transfer=sampler copies no Q: refused in one line before anything trains
+    assert main([*argv, "transfer=sampler", "hydra.run.dir=ft2"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "transfer=all or transfer=q" in err
+    assert not (pretrained / "ft2" / "run.json").exists()

@@ -1,10 +1,12 @@
-"""`skilltransfer finetune --from REF task=T [steps=N] [seed=S] [transfer=all|sampler|q]`.
+"""`skilltransfer finetune --from REF task=T [steps=N] [seed=S] [transfer=all|sampler|q]
+[prefill_episodes=N] [q_recentre=true]`.
 
 Loads the checkpoint (hashes verified), refuses it unless its observation and action specs
 equal the task's, and starts training from its weights with fresh optimisers and a fresh
 replay buffer. The temperature and reward scale are the target task's (from its config), unless
-overridden; the network sizes are the checkpoint's. The result is a new checkpoint whose
-`parent` is the source, so `checkpoints lineage` shows the chain.
+overridden; the network sizes are the checkpoint's. `q_recentre=true` moves the transferred Q to
+the new reward's level before the first update (skilltransfer.agent.recentre). The result is a
+new checkpoint whose `parent` is the source, so `checkpoints lineage` shows the chain.
 """
 
 from __future__ import annotations
@@ -33,6 +35,11 @@ TRANSFER_PARTS = {
 
 def prepare(ref: str, cfg: DictConfig, overrides: list[str]) -> Initialisation:
     """Load and check the source checkpoint; align the network sizes with it."""
+    if cfg.q_recentre and "q" not in TRANSFER_PARTS[cfg.transfer]:
+        raise UserError(
+            f"q_recentre=true shifts the transferred Q, but transfer={cfg.transfer} copies none; "
+            "use transfer=all or transfer=q"
+        )
     registry = Registry(cfg.get("registry"))
     tensors, source = registry.load(ref)
     env = make_env(cfg.task, seed=cfg.seed)

@@ -23,6 +23,7 @@ from omegaconf import DictConfig
 
 from skilltransfer.agent import make_agent, resolve_impl
 from skilltransfer.agent.fast.allocator import keep_freed_memory
+from skilltransfer.agent.recentre import bellman_shift, shift_q_
 from skilltransfer.config import to_typed
 from skilltransfer.diagnostics import evaluation_diagnostics
 from skilltransfer.envs import ObservationFlattener, make_env, task_info
@@ -53,6 +54,7 @@ TRAIN_FIELDS = [
     "steps_per_s",
 ]
 EVAL_SEED_OFFSET = 10_000
+RECENTRE_SEED_OFFSET = 20_000  # the value samples of q_recentre: not the agent's stream
 
 
 class NonFiniteError(RuntimeError):
@@ -196,6 +198,9 @@ class Trainer:
         self.specs = spec_metadata(self.env, self.flatten)
         # finetune: the first episodes come from the pretrained policy alone, before any update
         self.prefill_episodes = getattr(cfg, "prefill_episodes", 0)
+        # finetune: re-centre the transferred Q on those transitions (skilltransfer.agent.recentre)
+        self.q_recentre = bool(getattr(cfg, "q_recentre", False)) and init is not None
+        self.q_shift: float | None = None
 
         # The loop's schedule as plain ints (see docs/performance.md for what a lookup costs).
         self.total_steps = int(cfg.steps)
@@ -310,9 +315,24 @@ class Trainer:
         """`updates_per_step` SQL updates, once the buffer (and any prefill) is ready."""
         if len(self.buffer) < self.min_replay or self.episodes < self.prefill_episodes:
             return
+        if self.q_recentre and self.q_shift is None:
+            self.recentre_q()
         for _ in range(self.updates_per_step):
             batch = self.buffer.sample(self.agent_cfg.batch_size)
             self.pending.append(self.agent.update(batch))
+
+    def recentre_q(self) -> None:
+        """Shift the transferred Q networks to the new reward's level, once, before the first
+        update (the buffer holds only the pretrained policy's transitions then)."""
+        generator = torch.Generator().manual_seed(int(self.cfg.seed) + RECENTRE_SEED_OFFSET)
+        self.q_shift = bellman_shift(self.agent, self.buffer.fields, generator)
+        shift_q_(self.agent, self.q_shift)
+        self.run_info["q_shift"] = self.q_shift
+        _write_json(self.run_dir / "run.json", self.run_info)
+        self.log.write(
+            f"q_recentre: shifted the transferred Q by {self.q_shift:+.4g} "
+            f"(mean soft Bellman error on {len(self.buffer)} transitions now 0)"
+        )
 
     def _scheduled_work(self) -> None:
         steps, total = self.env_steps, self.total_steps

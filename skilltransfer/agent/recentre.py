@@ -1,0 +1,59 @@
+"""Re-centring a transferred soft Q function on the new task's first transitions.
+
+A Q function copied from another reward keeps the right *shape* over actions, which is all the
+sampler and the SVGD energy use (grad_a Q), but it keeps the old reward's *level* too. The soft
+Bellman backup removes a constant error only slowly: by a factor gamma per hard target copy
+(0.99^100 = 0.37 after 100k updates at one copy per 1000), or with a time constant of
+1 / (tau (1 - gamma)) = 20k updates for Polyak tau = 0.005. Until it is gone, the transferred
+Q is optimistic (or pessimistic) everywhere the new data has not reached.
+
+The soft value is shift-equivariant (V of Q + c is V + c), so one constant c, added to every Q
+network, zeroes the mean soft Bellman error on a batch without changing the policy:
+
+    mean(Q(s, a) + c) = mean(r_s + gamma d (V(s') + c))
+    =>  c = mean(r_s + gamma d V(s') - Q(s, a)) / (1 - gamma mean(d))
+
+with r_s the scaled reward and d the continuation flag (0 at true terminations).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from skilltransfer.agent.common import schedule, soft_value
+from skilltransfer.agent.config import SQLConfig
+
+Q_MODULES = ("q", "q_target", "q2", "q2_target")
+
+
+@torch.no_grad()
+def bellman_shift(agent, batch: dict[str, torch.Tensor], generator: torch.Generator) -> float:
+    """The constant c above for `agent`'s current Q on `batch` (online networks; the minimum
+    of both with double Q, as the agent's `q_values`). `generator` draws the K uniform value
+    samples, so the agent's own noise stream is untouched."""
+    cfg: SQLConfig = agent.config
+    alpha, _ = schedule(cfg, agent.updates)
+    obs, next_obs = batch["obs"], batch["next_obs"]
+    rows, act_dim, num = obs.shape[0], agent.act_dim, cfg.value_particles
+    uniform = torch.rand(num, act_dim, generator=generator).mul_(2.0).sub_(1.0).to(obs.device)
+    # Q(s', a'_k) for every row and value sample, flattened to the (B,) rows q_values takes
+    q_next = agent.q_values(next_obs.repeat_interleave(num, dim=0), uniform.repeat(rows, 1)).view(
+        rows, num
+    )
+    v_next = soft_value(q_next, alpha, act_dim)
+    continues = batch["discount"]
+    target = cfg.reward_scale * batch["reward"] + cfg.gamma * continues * v_next
+    error = (target - agent.q_values(obs, batch["action"])).double().mean()
+    return float(error / (1.0 - cfg.gamma * continues.double().mean()))
+
+
+@torch.no_grad()
+def shift_q_(agent, shift: float) -> None:
+    """Add `shift` to the output bias of each of the agent's Q networks and their targets."""
+    tensors, _ = agent.state()
+    present = [m for m in Q_MODULES if any(k.startswith(m + "/") for k in tensors)]
+    for module in present:
+        biases = [k for k in tensors if k.startswith(module + "/") and k.endswith(".bias")]
+        last = max(biases, key=lambda k: int(k.split("/")[1].split(".")[-2]))
+        tensors[last] = tensors[last] + shift
+    agent.load_state(tensors, None, tuple(present))
