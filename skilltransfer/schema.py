@@ -107,6 +107,9 @@ class ReportSection:
 class CompareConfig(FinetuneConfig):
     seeds: int = option(3, "seeds per arm: seed, seed + 1, ...", ge=1)
     jobs: int = option(0, "parallel runs; 0 = one per core (capped by the number of runs)", ge=0)
+    scratch: bool = option(
+        True, "run the from-scratch arm (false: transferred arms only, to combine with --runs)"
+    )
     threshold: float | None = option(
         None, "time-to-threshold level; null = 90% of the way to scratch's final IQM"
     )

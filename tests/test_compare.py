@@ -86,6 +86,24 @@ def test_compare_transfer_sweep_report_and_rebuild(pretrained, capfd):
     assert {p.name: p.read_bytes() for p in cmp.iterdir() if p.is_file()} == live
 
 
+def test_a_variant_arm_joins_an_earlier_comparison(pretrained, capsys):
+    """scratch=false runs only the transferred arm, named by its variant; --runs combines it
+    with an earlier comparison whose scratch seeds are reused, not rerun."""
+    common = ["compare-transfer", "--from", "base", "task=multigoal_single", "seeds=1", *TINY]
+    assert main([*common, "hydra.run.dir=plain"]) == 0
+    assert main([*common, "scratch=false", "q_recentre=true", "hydra.run.dir=variant"]) == 0
+    assert "no report" in capsys.readouterr().out
+    variant = pretrained / "variant"
+    [run] = [json.loads(p.read_text()) for p in (variant / "runs").glob("*/run.json")]
+    assert run["arm"] == "base@v1+q_recentre" and run["source"] == "base@v1"
+    assert run["checkpoint"] == "multigoal_single-from-base-q_recentre-seed0@v1"
+    assert not (variant / "metrics.json").exists()
+    both = ["compare-transfer", "--runs", str(pretrained / "plain" / "runs"), str(variant / "runs")]
+    assert main([*both, "out=combined"]) == 0
+    metrics = json.loads((pretrained / "combined" / "metrics.json").read_text())
+    assert set(metrics["arms"]) == {"scratch", "base@v1", "base@v1+q_recentre"}
+
+
 def test_compare_transfer_user_errors(pretrained, capsys):
     assert main(["compare-transfer", "task=multigoal"]) == 2
     assert "at least one --from" in capsys.readouterr().err

@@ -1,7 +1,10 @@
 """`skilltransfer compare-transfer --from REF [--from REF2 ...] task=T seeds=N steps=S`.
 
 For each of N seeds: a fine-tune from each REF and a from-scratch run on T, all with the same
-config (budget, evaluation schedule, temperature, reward scale, network sizes). The runs go
+config (budget, evaluation schedule, temperature, reward scale, network sizes). A transferred
+arm is named after its source plus the transfer options that differ from plain transfer=all
+(`cheetah-any@v1+q_recentre`); to measure such a variant against an earlier comparison without
+rerunning its scratch seeds, run it with `scratch=false` and combine both with `--runs`. The runs go
 through Hydra's launcher as one sweep: joblib on this machine by default (jobs and torch threads
 chosen so the cores are not oversubscribed), or SLURM with `hydra/launcher=slurm`. The report
 (metrics with bootstrap CIs, curves, markdown and HTML) is written into the run folder.
@@ -34,11 +37,11 @@ from skilltransfer.config import CONF_DIR, load_config, save_config, task_defaul
 from skilltransfer.errors import UserError
 from skilltransfer.report import build_report, few_seeds_warning, find_runs, group_by_arm
 from skilltransfer.workflows.checks import check_run_folder
-from skilltransfer.workflows.finetune import prepare
+from skilltransfer.workflows.finetune import prepare, transfer_variant
 from skilltransfer.workflows.train import split_from, train
 
 # keys of compare-transfer itself, not passed on to the runs
-OWN_KEYS = ("seeds", "jobs", "threshold", "report.", "hydra.run.")
+OWN_KEYS = ("seeds", "jobs", "threshold", "scratch", "report.", "hydra.run.")
 
 
 def run_job(cfg: DictConfig) -> str:
@@ -56,9 +59,11 @@ def run_job(cfg: DictConfig) -> str:
             name = cfg.name or f"{cfg.task}-scratch-seed{cfg.seed}"
             return train(cfg, run_dir, name=name, arm="scratch").ref
         init = prepare(cfg.arm, cfg, overrides=[])
-        source = init.reference
-        name = cfg.name or f"{cfg.task}-from-{init.checkpoint.name}-seed{cfg.seed}"
-        return train(cfg, run_dir, name=name, arm=source, init=init, parent=source).ref
+        source, variant = init.reference, transfer_variant(cfg)
+        arm = "+".join([source, *variant])  # e.g. cheetah-any@v1+q_recentre
+        tag = "".join("-" + word.replace("=", "") for word in variant)
+        name = cfg.name or f"{cfg.task}-from-{init.checkpoint.name}{tag}-seed{cfg.seed}"
+        return train(cfg, run_dir, name=name, arm=arm, init=init, parent=source).ref
 
 
 class _PrefixedLines(io.TextIOBase):
@@ -108,7 +113,7 @@ def main(argv: list[str]) -> int:
         raise UserError(f"seeds={cfg.seeds}: need at least one seed per arm")
     # Check every source against the task before anything trains; record exact versions.
     sources = [prepare(ref, cfg.copy(), overrides).reference for ref in refs]
-    arms = ["scratch", *sources]
+    arms = ["scratch", *sources] if cfg.scratch else sources
     runs = len(arms) * cfg.seeds
     jobs = cfg.jobs or min(os.cpu_count() or 1, runs)
     seeds = [cfg.seed + i for i in range(cfg.seeds)]
@@ -132,6 +137,13 @@ def main(argv: list[str]) -> int:
     if failed:
         raise UserError(f"{len(failed)} of {len(results)} runs failed: {failed[0]._return_value}")
 
+    if not cfg.scratch:
+        print(
+            f"runs in {run_dir / 'runs'}; no scratch arm (scratch=false), so no report: add "
+            f"them to a comparison with: skilltransfer compare-transfer --runs "
+            f"<earlier comparison>/runs {run_dir / 'runs'}"
+        )
+        return 0
     command = shlex.join(["skilltransfer", "compare-transfer", *argv])
     paths = build_report(
         [run_dir / "runs"],

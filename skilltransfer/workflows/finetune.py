@@ -33,6 +33,19 @@ TRANSFER_PARTS = {
 }
 
 
+def transfer_variant(cfg: DictConfig) -> list[str]:
+    """The transfer options that differ from a plain `transfer=all`, as `key=value` words: they
+    name a compare-transfer arm beside its source, so variants of one skill stay apart."""
+    words = [] if cfg.transfer == "all" else [f"transfer={cfg.transfer}"]
+    if cfg.q_recentre:
+        words.append("q_recentre")
+    if cfg.prefill_episodes:
+        words.append(f"prefill={cfg.prefill_episodes}")
+    if cfg.agent.anneal_updates:
+        words.append(f"anneal={cfg.agent.anneal_updates}")
+    return words
+
+
 def prepare(ref: str, cfg: DictConfig, overrides: list[str]) -> Initialisation:
     """Load and check the source checkpoint; align the network sizes with it."""
     if cfg.q_recentre and "q" not in TRANSFER_PARTS[cfg.transfer]:
