@@ -14,9 +14,22 @@
 # 5k; docs/results/learning/, `python benchmarks/learning.py --tasks cheetah_run
 # --label wave1 'agent.tau=0,0.005'`): hard copy every 1000 updates 135 +- 52 at 100k, no sag
 # in the mean curve (final/best 1.00); Polyak tau 0.005 81 +- 39 (final/best 0.83), with Q above
-# the discounted return collected whenever a seed collapsed. The hard copy stays.
+# the discounted return collected whenever a seed collapsed. The hard copy stayed then.
+#
+# Clipped double Q and SVGD in the pre-tanh space, with Polyak tau 0.005 (waves 2 and 3, same
+# seeds and metric; `python benchmarks/learning.py --tasks cheetah_run --label wave3
+# agent.double_q=true agent.svgd_space=pretanh agent.tau=0.005`): 204 +- 47 at 100k (IQM 204
+# [151, 239]; SAC anchor 213), final/best 0.98, Q within 1% of the collected return on
+# average, 1% of action components at the box's faces (against 88%). Fresh episodes: 198
+# deterministic, 194 stochastic. Wall-clock for 100k: 25.8 min against 27.2 for the hard copy
+# (two 1-thread runs side by side): the reference agent's extra cost per update is lost in
+# the run. Double Q alone removed the collapses (wave 2: 115 +- 46 at 50k); pre-tanh SVGD
+# took the sampler off the faces (140 +- 42 at 50k). These are the cheetah family's defaults.
 agent:
   reward_scale: 30.0
+  double_q: true
+  svgd_space: pretanh
+  tau: 0.005
 steps: 100000
 eval:
   interval: 5000

@@ -1,0 +1,12 @@
+- +task_defaults=cheetah
+- task=cheetah_run
+- arm=scratch
+- seed=1
+- steps=100000
+- jobs=1
+- threads=1
+- rollouts.eval=False
+- registry=/work/exp3/runs/learning-registry
+- agent.double_q=True
+- agent.svgd_space=pretanh
+- agent.tau=0.005
