@@ -1,0 +1,41 @@
+"""The skills committed under checkpoints/: verified, indexable, and fine-tunable by path."""
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from skilltransfer.cli import main
+from skilltransfer.registry import Registry
+
+SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints"
+# skill folder -> (the broad task it was trained on, a target task of its family)
+SKILLS = {
+    "cheetah-run-any": ("cheetah_run_any", "cheetah_run_backward"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(SKILLS))
+def test_a_shipped_skill_finetunes_by_path(name, workdir, capsys):
+    folder = SHIPPED / name / "v1"
+    meta = json.loads((folder / "metadata.json").read_text())
+    trained_on, target = SKILLS[name]
+    assert meta["task"] == trained_on and meta["complete"] is True
+    argv = ["finetune", "--from", str(folder), f"task={target}", "hydra.run.dir=ft"]
+    tiny = ["steps=40", "train.min_replay=20", "eval.interval=40", "eval.episodes=1"]
+    assert main([*argv, *tiny, "rollouts.eval=false"]) == 0
+    child = Registry().resolve(target)  # the workdir's own registry: the shipped one untouched
+    assert child.metadata["parent"] == str(folder)
+    assert json.loads((workdir / "ft" / "run.json").read_text())["source"] == str(folder)
+
+
+def test_shipped_skills_verify_and_appear_once_indexed(workdir, capsys):
+    registry = workdir / "checkpoints"
+    shutil.copytree(SHIPPED, registry, ignore=shutil.ignore_patterns("index*", ".gitkeep"))
+    assert main(["checkpoints", "reindex"]) == 0
+    assert main(["checkpoints", "verify"]) == 0
+    capsys.readouterr()
+    assert main(["checkpoints", "list", "--json"]) == 0
+    listed = {entry["name"] for entry in json.loads(capsys.readouterr().out)}
+    assert set(SKILLS) <= listed
