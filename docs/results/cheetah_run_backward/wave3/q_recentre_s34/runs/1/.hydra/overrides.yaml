@@ -1,0 +1,15 @@
+- +task_defaults=cheetah
+- task=cheetah_run_backward
+- steps=20000
+- eval.interval=2000
+- eval.episodes=5
+- agent.double_q=True
+- agent.svgd_space=pretanh
+- agent.tau=0.005
+- registry=runs/transfer-registry
+- threads=1
+- rollouts.eval=False
+- seed=4
+- q_recentre=True
+- arm='cheetah-run-any@v1'
+- jobs=1
