@@ -11,6 +11,7 @@ from skilltransfer.registry import Registry
 
 SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints"
 # skill folder -> (the broad task it was trained on, a target task of its family)
+AGENT = ["agent.double_q=true", "agent.svgd_space=pretanh", "agent.tau=0.005"]
 SKILLS = {
     "cheetah-run-any": ("cheetah_run_any", "cheetah_run_backward"),
 }
@@ -24,6 +25,7 @@ def test_a_shipped_skill_finetunes_by_path(name, workdir, capsys):
     assert meta["task"] == trained_on and meta["complete"] is True
     argv = ["finetune", "--from", str(folder), f"task={target}", "hydra.run.dir=ft"]
     tiny = ["steps=40", "train.min_replay=20", "eval.interval=40", "eval.episodes=1"]
+    tiny += AGENT  # the settings the skill was trained and measured with (docs/results.md)
     assert main([*argv, *tiny, "rollouts.eval=false"]) == 0
     child = Registry().resolve(target)  # the workdir's own registry: the shipped one untouched
     assert child.metadata["parent"] == str(folder)

@@ -24,12 +24,15 @@
 # deterministic, 194 stochastic. Wall-clock for 100k: 25.8 min against 27.2 for the hard copy
 # (two 1-thread runs side by side): the reference agent's extra cost per update is lost in
 # the run. Double Q alone removed the collapses (wave 2: 115 +- 46 at 50k); pre-tanh SVGD
-# took the sampler off the faces (140 +- 42 at 50k). These are the cheetah family's defaults.
+# took the sampler off the faces (140 +- 42 at 50k). It is the winner, but not yet the default:
+# only the reference agent runs double Q and pre-tanh SVGD, and with it `pretrain
+# task=cheetah_run` trains at 96.6 steps/s against SB3 SAC's 76.8 (1.26x; `benchmarks/run.py
+# --only e2e --reps 1`, 2 threads, quiet machine), below docs/performance.md's 1.5x target that
+# the fast path meets (3.13x). It becomes the default when the fast path supports both. Until
+# then: `agent.double_q=true agent.svgd_space=pretanh agent.tau=0.005` (the shipped skill
+# checkpoints/cheetah-run-any/v1 and every wave-3 result used it).
 agent:
   reward_scale: 30.0
-  double_q: true
-  svgd_space: pretanh
-  tau: 0.005
 steps: 100000
 eval:
   interval: 5000

@@ -1,6 +1,6 @@
 # @package _global_
 # walker family (walker_stand, walker_walk, walker_run, walker_run_any, walker_run_backward).
-# The cheetah family's agent (clipped double Q, pre-tanh SVGD, Polyak 0.005, reward scale 30;
+# The cheetah family's best agent (clipped double Q, pre-tanh SVGD, Polyak 0.005, reward scale 30;
 # conf/task_defaults/cheetah.yaml), measured on walker_walk at 100k steps, seeds 0-2,
 # deterministic eval of 5 episodes every 5k (docs/results/learning/; `python
 # benchmarks/learning.py --tasks walker_walk --label wave3 agent.double_q=true
@@ -11,11 +11,9 @@
 # policy stays broad, which points at the temperature. The single-Q default of the first
 # probe (hard copy, action-space SVGD, seed 0) gave 392 at 100k. Not tuned yet: the reward
 # scale sweep (the authors' walker used 10 on gym's larger rewards, so 100-300 here) is next.
+# As for cheetah, the agent above is passed as overrides until the fast path runs it.
 agent:
   reward_scale: 30.0
-  double_q: true
-  svgd_space: pretanh
-  tau: 0.005
 steps: 100000
 eval:
   interval: 5000
