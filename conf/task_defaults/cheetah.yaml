@@ -27,7 +27,8 @@
 # took the sampler off the faces (140 +- 42 at 50k). It is the winner, but not yet the default:
 # only the reference agent runs double Q and pre-tanh SVGD, and with it `pretrain
 # task=cheetah_run` trains at 96.6 steps/s against SB3 SAC's 76.8 (1.26x; `benchmarks/run.py
-# --only e2e --reps 1`, 2 threads, quiet machine), below docs/performance.md's 1.5x target that
+# --only e2e --reps 1` while cheetah.yaml set them, 2 threads, quiet machine; the numbers are in
+# benchmarks/results/e2e_reference_dq_pretanh_polyak.json), below docs/performance.md's 1.5x target that
 # the fast path meets (3.13x). It becomes the default when the fast path supports both. Until
 # then: `agent.double_q=true agent.svgd_space=pretanh agent.tau=0.005` (the shipped skill
 # checkpoints/cheetah-run-any/v1 and every wave-3 result used it).
