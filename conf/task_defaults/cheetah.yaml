@@ -21,9 +21,9 @@
 # agent.double_q=true agent.svgd_space=pretanh agent.tau=0.005`): 204 +- 47 at 100k (IQM 204
 # [151, 239]; SAC anchor 213), final/best 0.98, Q within 1% of the collected return on
 # average, 1% of action components at the box's faces (against 88%). Fresh episodes: 198
-# deterministic, 194 stochastic. Wall-clock for 100k: 25.8 min against 27.2 for the hard copy
-# (two 1-thread runs side by side): the reference agent's extra cost per update is lost in
-# the run. Double Q alone removed the collapses (wave 2: 115 +- 46 at 50k); pre-tanh SVGD
+# deterministic, 194 stochastic. (Wall-clock for 100k, 25.8 min against 27.2 for the hard copy
+# as two 1-thread runs side by side, does not compare speed: wave 1 shared the cores with other
+# work; the e2e figure below does.) Double Q alone removed the collapses (wave 2: 115 +- 46 at 50k); pre-tanh SVGD
 # took the sampler off the faces (140 +- 42 at 50k). It is the winner, but not yet the default:
 # only the reference agent runs double Q and pre-tanh SVGD, and with it `pretrain
 # task=cheetah_run` trains at 96.6 steps/s against SB3 SAC's 76.8 (1.26x; `benchmarks/run.py

@@ -199,8 +199,8 @@ class Trainer:
         # finetune: the first episodes come from the pretrained policy alone, before any update
         self.prefill_episodes = getattr(cfg, "prefill_episodes", 0)
         # finetune: re-centre the transferred Q on those transitions (skilltransfer.agent.recentre)
+        # (cleared once done, so the step loop tests one flag)
         self.q_recentre = bool(getattr(cfg, "q_recentre", False)) and init is not None
-        self.q_shift: float | None = None
 
         # The loop's schedule as plain ints (see docs/performance.md for what a lookup costs).
         self.total_steps = int(cfg.steps)
@@ -315,7 +315,7 @@ class Trainer:
         """`updates_per_step` SQL updates, once the buffer (and any prefill) is ready."""
         if len(self.buffer) < self.min_replay or self.episodes < self.prefill_episodes:
             return
-        if self.q_recentre and self.q_shift is None:
+        if self.q_recentre:
             self.recentre_q()
         for _ in range(self.updates_per_step):
             batch = self.buffer.sample(self.agent_cfg.batch_size)
@@ -324,13 +324,14 @@ class Trainer:
     def recentre_q(self) -> None:
         """Shift the transferred Q networks to the new reward's level, once, before the first
         update (the buffer holds only the pretrained policy's transitions then)."""
+        self.q_recentre = False
         generator = torch.Generator().manual_seed(int(self.cfg.seed) + RECENTRE_SEED_OFFSET)
-        self.q_shift = bellman_shift(self.agent, self.buffer.fields, generator)
-        shift_q_(self.agent, self.q_shift)
-        self.run_info["q_shift"] = self.q_shift
+        shift = bellman_shift(self.agent, self.buffer.fields, generator)
+        shift_q_(self.agent, shift)
+        self.run_info["q_shift"] = shift
         _write_json(self.run_dir / "run.json", self.run_info)
         self.log.write(
-            f"q_recentre: shifted the transferred Q by {self.q_shift:+.4g} "
+            f"q_recentre: shifted the transferred Q by {shift:+.4g} "
             f"(mean soft Bellman error on {len(self.buffer)} transitions now 0)"
         )
 
