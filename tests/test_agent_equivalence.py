@@ -3,8 +3,12 @@
 Float tolerance: the fast path adds the first layer's two parts (W_s s + W_x x + b) where the
 reference multiplies the concatenation, and sums the SVGD terms in another order, so values
 agree to float32 rounding, not bit for bit. Over 36 updates (three hard target copies) the
-largest relative parameter difference measured 1.6e-6; the bounds below are 1e-4.
+largest relative parameter difference measured 1.6e-6; the bounds below are 1e-4. Each of
+the reference's options (double Q, pre-tanh SVGD, the fine-tuning schedule, Polyak targets)
+is held to the same bounds.
 """
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -57,17 +61,33 @@ def test_same_seed_same_initial_weights_and_actions():
     np.testing.assert_allclose(reference.act(obs, True), fast.act(obs, True), rtol=1e-5)
 
 
-def test_thirty_six_updates_with_target_copies_give_the_same_losses_and_parameters():
+# Every option of the reference, alone and together (each variant draws the same stream).
+VARIANTS = {
+    "paper": CONFIG,
+    "double_q": replace(CONFIG, double_q=True),
+    "pretanh": replace(CONFIG, svgd_space="pretanh"),
+    "anneal": replace(CONFIG, anneal_updates=20, alpha_final=0.05),
+    "wave3": replace(CONFIG, double_q=True, svgd_space="pretanh", tau=0.005),
+}
+
+
+@pytest.mark.parametrize("name", VARIANTS)
+def test_thirty_six_updates_give_the_same_losses_and_parameters(name):
     torch.set_num_threads(1)
-    reference, fast = SQLAgent(OBS, ACT, CONFIG, seed=1), FastSQLAgent(OBS, ACT, CONFIG, seed=1)
+    config = VARIANTS[name]
+    reference, fast = SQLAgent(OBS, ACT, config, seed=1), FastSQLAgent(OBS, ACT, config, seed=1)
+    assert_same_state(reference, fast)  # the same initial weights, q2 included
     for batch in batches(36):
         ours, theirs = reference.update(batch), fast.update(batch)
         for key in ours:
             torch.testing.assert_close(ours[key], theirs[key], **TOL, msg=key)
     assert reference.updates == fast.updates == 36
     assert_same_state(reference, fast)
-    # the target copies happened (a copy at 30, six updates since): target != online
-    assert not torch.equal(reference.q_target.net[0].weight, reference.q.net[0].weight)
+    obs = torch.randn(7, OBS)
+    actions = torch.rand(7, ACT) * 2 - 1
+    torch.testing.assert_close(reference.q_values(obs, actions), fast.q_values(obs, actions))
+    if config.tau == 0:  # the target copies happened (a copy at 30, six updates since)
+        assert not torch.equal(reference.q_target.net[0].weight, reference.q.net[0].weight)
 
 
 @pytest.mark.parametrize("source, dest", [(SQLAgent, FastSQLAgent), (FastSQLAgent, SQLAgent)])
@@ -87,16 +107,14 @@ def test_each_loads_the_others_checkpoint_and_continues_identically(source, dest
     assert_same_state(first, second)
 
 
-def test_auto_picks_fast_on_the_cpu_and_reference_for_what_fast_lacks():
-    assert resolve_impl(SQLConfig(), "cpu")[0] == "fast"
-    assert isinstance(make_agent(OBS, ACT, SQLConfig(), device="cpu"), FastSQLAgent)
-    for config in (SQLConfig(double_q=True), SQLConfig(anneal_updates=100)):
-        impl, why = resolve_impl(config, "cpu")
-        assert impl == "reference" and "lacks" in why
-        assert isinstance(make_agent(OBS, ACT, config), SQLAgent)
-    assert resolve_impl(SQLConfig(), "cuda")[0] == "reference"
+def test_auto_picks_fast_on_the_cpu_and_reference_elsewhere():
+    for config in (SQLConfig(), *VARIANTS.values()):
+        assert resolve_impl(config, "cpu")[0] == "fast"
+        assert isinstance(make_agent(OBS, ACT, config, device="cpu"), FastSQLAgent)
+    impl, why = resolve_impl(SQLConfig(), "cuda")
+    assert impl == "reference" and "lacks device cuda" in why
     assert resolve_impl(SQLConfig(impl="reference"), "cpu")[0] == "reference"
-    with pytest.raises(ValueError, match="double_q"):
-        resolve_impl(SQLConfig(impl="fast", double_q=True), "cpu")
+    with pytest.raises(ValueError, match="device cuda"):
+        resolve_impl(SQLConfig(impl="fast"), "cuda")
     with pytest.raises(ValueError, match="agent.impl"):
         resolve_impl(SQLConfig(impl="turbo"), "cpu")

@@ -1,4 +1,4 @@
-"""Features of the reference agent beyond the paper's update: clipped double Q and the
+"""Features beyond the paper's update, in both implementations: clipped double Q and the
 fine-tuning schedule (annealed temperature, fewer fixed SVGD particles)."""
 
 import math
@@ -8,7 +8,6 @@ import torch
 
 from skilltransfer.agent.common import schedule
 from skilltransfer.agent.config import SQLConfig
-from skilltransfer.agent.sql import SQLAgent
 
 
 def constant(module: torch.nn.Module, value: float) -> None:
@@ -27,16 +26,16 @@ def batch(size: int = 8) -> dict[str, torch.Tensor]:
     }
 
 
-def test_double_q_target_takes_the_minimum_of_the_two_targets():
-    agent = SQLAgent(3, 2, SQLConfig(double_q=True, alpha=0.5, reward_scale=1.0), seed=0)
+def test_double_q_target_takes_the_minimum_of_the_two_targets(agent_class):
+    agent = agent_class(3, 2, SQLConfig(double_q=True, alpha=0.5, reward_scale=1.0), seed=0)
     constant(agent.q_target, 3.0)
     constant(agent.q2_target, 1.0)
     losses = agent.update(batch())
     assert float(losses["v_next"]) == pytest.approx(1.0 + 0.5 * 2 * math.log(2.0), rel=1e-5)
 
 
-def test_double_q_energy_is_the_minimum_of_the_two_qs():
-    agent = SQLAgent(3, 2, SQLConfig(double_q=True), seed=0)
+def test_double_q_energy_is_the_minimum_of_the_two_qs(agent_class):
+    agent = agent_class(3, 2, SQLConfig(double_q=True), seed=0)
     actions = torch.rand(4, 6, 2) * 2 - 1
     obs = torch.randn(6, 3)
     grad = agent.energy_gradient(obs, actions)
@@ -48,11 +47,11 @@ def test_double_q_energy_is_the_minimum_of_the_two_qs():
     assert not torch.allclose(grad, torch.autograd.grad(agent.q(obs, a1).sum(), a1)[0])
 
 
-def test_single_q_checkpoint_starts_both_qs_of_a_double_q_agent():
-    single = SQLAgent(3, 2, SQLConfig(), seed=0)
+def test_single_q_checkpoint_starts_both_qs_of_a_double_q_agent(agent_class):
+    single = agent_class(3, 2, SQLConfig(), seed=0)
     single.update(batch())
     tensors, extra = single.state()
-    double = SQLAgent(3, 2, SQLConfig(double_q=True), seed=5)
+    double = agent_class(3, 2, SQLConfig(double_q=True), seed=5)
     double.load_state(tensors, extra, parts=("q", "q_target", "sampler"))
     for a, b in zip(double.q.parameters(), double.q2.parameters()):
         assert torch.equal(a, b)
@@ -61,7 +60,7 @@ def test_single_q_checkpoint_starts_both_qs_of_a_double_q_agent():
     # a resumed double-Q agent keeps its own q2
     double.update(batch())
     state, extra2 = double.state()
-    again = SQLAgent(3, 2, SQLConfig(double_q=True), seed=9)
+    again = agent_class(3, 2, SQLConfig(double_q=True), seed=9)
     again.load_state(state, extra2)
     for a, b in zip(double.q2.parameters(), again.q2.parameters()):
         assert torch.equal(a, b)
@@ -78,9 +77,9 @@ def test_schedule_anneals_alpha_log_linearly_and_fixed_particles_to_one():
     assert schedule(SQLConfig(alpha=0.3), 10_000) == (0.3, 8)  # no schedule: constants
 
 
-def test_updates_run_through_the_whole_schedule_with_finite_losses():
+def test_updates_run_through_the_whole_schedule_with_finite_losses(agent_class):
     config = SQLConfig(anneal_updates=6, batch_size=8, svgd_particles=8)
-    agent = SQLAgent(3, 2, config, seed=0)
+    agent = agent_class(3, 2, config, seed=0)
     g = torch.Generator().manual_seed(0)
     for _ in range(10):  # past the end: one fixed particle, alpha_final
         b = batch()

@@ -61,11 +61,9 @@ def test_sampler_matches_bimodal_density_on_the_box(agent_class, seed):
 
 
 @pytest.mark.parametrize("seed", [0, 2])
-def test_pretanh_svgd_matches_the_same_density(seed):
+def test_pretanh_svgd_matches_the_same_density(agent_class, seed):
     """SVGD in the pre-tanh space (Jacobian in log p, kernel on u) targets the same law of a."""
-    from skilltransfer.agent.sql import SQLAgent
-
-    assert_matches_bimodal(train_sampler(SQLAgent, alpha=1.0, seed=seed, space="pretanh"))
+    assert_matches_bimodal(train_sampler(agent_class, alpha=1.0, seed=seed, space="pretanh"))
 
 
 def assert_matches_bimodal(samples: np.ndarray) -> None:

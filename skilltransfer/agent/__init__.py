@@ -1,8 +1,8 @@
 """The SQL agent: `make_agent` builds the implementation that `agent.impl` asks for.
 
 * `reference` (`skilltransfer.agent.sql`): autograd and torch.optim, the spec; every feature.
-* `fast` (`skilltransfer.agent.fast`): the same update with hand-written gradients, CPU only,
-  without double Q or the fine-tuning schedule.
+* `fast` (`skilltransfer.agent.fast`): the same update with hand-written gradients, CPU only
+  (every option of the reference: double Q, both SVGD spaces, the fine-tuning schedule).
 * `auto`: fast where it supports the configuration, else reference.
 """
 

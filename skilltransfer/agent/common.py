@@ -110,6 +110,25 @@ def agent_state(
     return tensors, extra
 
 
+def with_twin_q(
+    tensors: dict[str, torch.Tensor], extra: dict | None, parts: tuple[str, ...]
+) -> tuple[dict[str, torch.Tensor], dict | None, tuple[str, ...]]:
+    """A double-Q agent's view of a `state()`: q2's parts follow q's, and a single-Q
+    checkpoint (no `q2/` tensors) starts both Qs alike (its q copied into q2)."""
+    twins = {"q": "q2", "q_target": "q2_target", "q_optim": "q2_optim"}
+    parts = (*parts, *(twins[p] for p in parts if p in twins))
+    for base, twin in twins.items():
+        if not any(k.startswith(twin + "/") for k in tensors):
+            copied = {
+                twin + k[len(base) :]: v for k, v in tensors.items() if k.startswith(base + "/")
+            }
+            tensors = {**tensors, **copied}
+            if extra is not None and base in extra.get("param_groups", {}):
+                groups = {**extra["param_groups"], twin: extra["param_groups"][base]}
+                extra = {**extra, "param_groups": groups}
+    return tensors, extra, parts
+
+
 def load_agent_state(
     modules: dict[str, nn.Module],
     optimizers: dict,

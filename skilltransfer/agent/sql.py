@@ -49,6 +49,7 @@ from skilltransfer.agent.common import (
     mlp,
     schedule,
     soft_value,
+    with_twin_q,
 )
 from skilltransfer.agent.config import SQLConfig
 from skilltransfer.agent.kernel import rbf_kernel
@@ -310,22 +311,10 @@ class SQLAgent:
     ) -> None:
         """Load the named parts of a `state()` (q2's parts follow q's with double Q)."""
         if self.config.double_q:
-            twins = {"q": "q2", "q_target": "q2_target", "q_optim": "q2_optim"}
-            parts = (*parts, *(twins[p] for p in parts if p in twins))
-            for base, twin in twins.items():  # from a single-Q checkpoint: both Qs start alike
-                if not any(k.startswith(twin + "/") for k in tensors):
-                    tensors = {**tensors, **_renamed(tensors, base, twin)}
-                    if extra is not None and base in extra.get("param_groups", {}):
-                        groups = {**extra["param_groups"], twin: extra["param_groups"][base]}
-                        extra = {**extra, "param_groups": groups}
+            tensors, extra, parts = with_twin_q(tensors, extra, parts)
         updates = load_agent_state(
             self.modules(), self.optimizers(), tensors, extra, parts, self.device
         )
         if updates is not None:
             self.updates = updates
             self.generator.set_state(tensors["generator"])
-
-
-def _renamed(tensors: dict[str, torch.Tensor], old: str, new: str) -> dict[str, torch.Tensor]:
-    """The tensors under `old/`, keyed under `new/`."""
-    return {new + k[len(old) :]: v for k, v in tensors.items() if k.startswith(old + "/")}

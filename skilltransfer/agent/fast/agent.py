@@ -5,9 +5,10 @@ Gradients are written by hand (`networks`: three backward passes of known shape,
 products; the losses below name the gradient each one feeds), and each network's parameters
 live in one flat vector that a single Adam step updates (`optim`). Acting on the CPU runs the
 sampler's one-row forward pass in NumPy. Same initial weights, random stream, checkpoint format
-and update as the reference (`tests/test_agent_equivalence.py`); `supports` names what it
-lacks (double Q, the fine-tuning schedule, devices other than the CPU), for which
-`agent.impl=auto` picks the reference. Why and how fast: docs/performance.md.
+and update as the reference (`tests/test_agent_equivalence.py`), with every option of the
+reference (clipped double Q, both SVGD spaces, the fine-tuning schedule); `supports` names
+what it lacks (devices other than the CPU), for which `agent.impl=auto` picks the reference.
+Why and how fast: docs/performance.md.
 """
 
 from __future__ import annotations
@@ -23,7 +24,9 @@ from skilltransfer.agent.common import (
     init_generator,
     init_mlp_,
     load_agent_state,
+    schedule,
     soft_value,
+    with_twin_q,
 )
 from skilltransfer.agent.config import SQLConfig
 from skilltransfer.agent.fast.networks import QNetwork, Sampler
@@ -35,12 +38,6 @@ def supports(config: SQLConfig, device: torch.device) -> str | None:
     """None if the fast path runs `config` on `device`, else what it lacks (one phrase)."""
     if device.type != "cpu":
         return f"device {device.type} (the fast path is CPU-only)"
-    if config.double_q:
-        return "agent.double_q"
-    if config.svgd_space != "action":
-        return f"agent.svgd_space={config.svgd_space}"
-    if config.anneal_updates > 0:
-        return "agent.anneal_updates (the fine-tuning schedule)"
     return None
 
 
@@ -66,7 +63,11 @@ class FastSQLAgent:
         init = init_generator(seed)
         self.q = QNetwork(obs_dim, act_dim, config.hidden)
         self.sampler = Sampler(obs_dim, act_dim, config.hidden)
-        for net in (self.q, self.sampler):  # the reference agent's order and draws
+        nets = [self.q, self.sampler]
+        if config.double_q:
+            self.q2 = QNetwork(obs_dim, act_dim, config.hidden)
+            nets.append(self.q2)
+        for net in nets:  # the reference agent's order and draws
             init_mlp_(net.net, init)
             net.to(self.device)
         self.q_target = copy.deepcopy(self.q)
@@ -75,10 +76,19 @@ class FastSQLAgent:
         )
         self.q_optim = Adam(self.q_flat, config.q_lr)
         self.sampler_optim = Adam(self.sampler_flat, config.sampler_lr)
+        # (online, its flat vector, its optimiser, target's flat vector) per Q network
+        self.critics = [(self.q, self.q_flat, self.q_optim, self.q_target_flat)]
+        if config.double_q:
+            self.q2_target = copy.deepcopy(self.q2)
+            self.q2_flat, self.q2_target_flat = (
+                FlatParameters(self.q2),
+                FlatParameters(self.q2_target),
+            )
+            self.q2_optim = Adam(self.q2_flat, config.q_lr)
+            self.critics.append((self.q2, self.q2_flat, self.q2_optim, self.q2_target_flat))
         # One generator for all of the agent's noise, so a seed fixes every loss.
         self.generator = torch.Generator(self.device).manual_seed(seed)
         self.updates = 0
-        self.num_fixed = config.num_fixed
         # Noise buffers, refilled in place by every update (the same draws as torch.rand /
         # torch.randn of these shapes, so preallocating leaves the random stream unchanged).
         # The SVGD noise is particle-major, (M, B, d): each particle's rows are contiguous.
@@ -160,8 +170,8 @@ class FastSQLAgent:
 
     @torch.inference_mode()
     def q_values(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """Q(s, a) for matching rows: (B, obs_dim), (B, act_dim) -> (B,)."""
-        return self.q(obs, actions)
+        """Q(s, a) for matching rows (the minimum of both with double Q): (B,)."""
+        return self._q_min(obs, actions, target=False)
 
     # Learning ----------------------------------------------------------------------------
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -171,21 +181,27 @@ class FastSQLAgent:
         Returns detached scalar tensors (no host sync here).
         """
         cfg = self.config
+        alpha, num_fixed = schedule(cfg, self.updates)
         obs, action = batch["obs"], batch["action"]
 
-        # Q: y = reward_scale * r + gamma * discount * V(s'), loss L = 0.5 mean_B (Q(s, a) - y)^2
-        uniform = self._uniform(cfg.value_particles)  # (K, d), shared by the batch
-        q_next = self.q_target(batch["next_obs"].unsqueeze(1), uniform)  # (B, K)
-        v_next = soft_value(q_next, cfg.alpha, self.act_dim)
+        # V(s') = alpha log E_{a'~U}[exp(Q_target(s', a') / alpha) / 2^-d], K samples shared
+        # by the batch (with double Q, of min(Q1_target, Q2_target))
+        uniform = self._uniform(cfg.value_particles)  # (K, d)
+        q_next = self._q_min(batch["next_obs"].unsqueeze(1), uniform, target=True)  # (B, K)
+        v_next = soft_value(q_next, alpha, self.act_dim)
+        # y = reward_scale r + gamma discount V(s'), loss L = 0.5 mean_B (Q(s, a) - y)^2 per Q
         target = cfg.reward_scale * batch["reward"] + cfg.gamma * batch["discount"] * v_next
-        q_pred, trace = self.q.traced(obs, action)  # (B, 1)
-        td_error = q_pred.squeeze(-1) - target
-        q_loss = 0.5 * td_error.square().mean()
-        # dL/dQ = (Q - y) / B, back through Q into its parameters' gradients
-        trace.backward((td_error / obs.shape[0]).unsqueeze(-1), self.q_flat.grads, False)
-        self.q_optim.step()
+        losses = []
+        for net, flat, optim, _ in self.critics:
+            q_pred, trace = net.traced(obs, action)  # (B, 1)
+            td_error = q_pred.squeeze(-1) - target
+            losses.append((0.5 * td_error.square().mean(), q_pred))
+            # dL/dQ = (Q - y) / B, back through Q into its parameters' gradients
+            trace.backward((td_error / obs.shape[0]).unsqueeze(-1), flat.grads, False)
+            optim.step()
+        q_loss, q_pred = losses[0]
 
-        phi = self.sampler_step(obs, self.energy_gradient)  # the Q just updated
+        phi = self.sampler_step(obs, self.energy_gradient, alpha, num_fixed)  # the Qs just updated
 
         self.updates += 1
         self._update_target()
@@ -197,42 +213,77 @@ class FastSQLAgent:
         }
 
     def energy_gradient(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """grad_a Q(s, a) at (F, B, d) actions: the SVGD driving term."""
-        return self.q.action_gradient(obs, actions)
+        """grad_a Q(s, a) at (F, B, d) actions, the SVGD driving term; with double Q, of
+        min(Q1, Q2): the smaller Q's gradient (Q1's at ties)."""
+        if not self.config.double_q:
+            return self.q.action_gradient(obs, actions)
+        q1, grad1 = self.q.value_and_action_gradient(obs, actions)
+        q2, grad2 = self.q2.value_and_action_gradient(obs, actions)
+        return torch.where((q1 <= q2).unsqueeze(-1), grad1, grad2)
 
-    def sampler_step(self, obs: torch.Tensor, energy_gradient) -> torch.Tensor:
-        """One amortised SVGD step of the sampler towards exp(E(s, a) / alpha) on the box.
+    def sampler_step(
+        self,
+        obs: torch.Tensor,
+        energy_gradient,
+        alpha: float | None = None,
+        num_fixed: int | None = None,
+    ) -> torch.Tensor:
+        """One amortised SVGD step of the sampler towards exp(E(s, a) / alpha) on the box, in
+        the box's coordinates or (`svgd_space: pretanh`) in the pre-tanh ones.
 
         `energy_gradient(obs, actions)` is grad_a E(s, a) for obs (B, obs_dim) and actions
-        (F, B, d) (Q's `action_gradient`; any callable, so tests can use a known energy). The
-        updated particles y move along phi(y); the sampler's parameters get the
-        vector-Jacobian product -(d y / d params)^T phi, averaged over states (so Adam ascends).
-        Returns phi, (B, U, d).
+        (F, B, d) (Q's; any callable, so tests can use a known energy). The updated particles
+        y move along phi(y); the sampler's parameters get the vector-Jacobian product
+        -(d y / d params)^T phi, averaged over states (so Adam ascends). Returns phi, (B, U, d).
         """
         cfg = self.config
+        if alpha is None or num_fixed is None:
+            alpha, num_fixed = schedule(cfg, self.updates)
         batch = obs.shape[0]
         noise = self._noise(cfg.svgd_particles, batch)  # (M, B, d)
-        particles, trace = self.sampler.traced(obs, noise)  # all M particles in one pass
-        particles = torch.tanh_(particles)
-        fixed, updated = particles[: self.num_fixed], particles[self.num_fixed :]  # (F|U, B, d)
-        grad_q = energy_gradient(obs, fixed)  # grad_x Q(s, x) at the fixed particles
-        # phi(y) = mean_x [k(x, y) grad_x Q(s, x) + alpha grad_x k(x, y)]   (state-major views)
+        pre, trace = self.sampler.traced(obs, noise)  # u = f(s, xi), all M particles at once
+        if cfg.svgd_space == "action":
+            # SVGD on the box: particles are actions a = tanh(u), alpha score = grad_a Q
+            particles = torch.tanh_(pre)
+            score = energy_gradient(obs, particles[:num_fixed])
+        else:
+            # SVGD on u: alpha grad_u log p(u) = (1 - a^2) grad_a Q - 2 alpha a, a = tanh(u)
+            particles = pre
+            a_fixed = torch.tanh(pre[:num_fixed])
+            score = energy_gradient(obs, a_fixed).mul_(1.0 - a_fixed.square())
+            score.add_(a_fixed, alpha=-2.0 * alpha)
+        fixed, updated = particles[:num_fixed], particles[num_fixed:]  # (F|U, B, d)
+        # phi(y) = mean_x [k(x, y) alpha grad_x log p(x) + alpha grad_x k(x, y)] (state-major)
         phi = svgd_direction(
-            fixed.transpose(0, 1), grad_q.transpose(0, 1), updated.transpose(0, 1), cfg.alpha
+            fixed.transpose(0, 1), score.transpose(0, 1), updated.transpose(0, 1), alpha
         )
-        # Loss -mean_B <phi, y> with phi constant: dL/df = -(phi / B) * (1 - tanh(f)^2)
-        grad_pre = phi.transpose(0, 1) * (updated.square().sub_(1.0).div_(batch))
+        # Loss -mean_B <phi, y> with phi constant: dL/dy = -phi / B, and through y = tanh(u)
+        # on the box, dL/du = -(phi / B) (1 - tanh(u)^2)
+        if cfg.svgd_space == "action":
+            grad_pre = phi.transpose(0, 1) * (updated.square().sub_(1.0).div_(batch))
+        else:
+            grad_pre = phi.transpose(0, 1) / -batch
         # Fixed particles only steer: the backward pass runs through the updated ones alone.
-        trace.particles(self.num_fixed).backward(grad_pre, self.sampler_flat.grads, False)
+        trace.particles(num_fixed).backward(grad_pre, self.sampler_flat.grads, False)
         self.sampler_optim.step()
         return phi
 
+    def _q_min(self, obs: torch.Tensor, actions: torch.Tensor, target: bool) -> torch.Tensor:
+        """Q(s, a), or min(Q1, Q2)(s, a) with double Q, of the online or the target networks."""
+        if target:
+            q1, q2 = self.q_target, getattr(self, "q2_target", None)
+        else:
+            q1, q2 = self.q, getattr(self, "q2", None)
+        value = q1(obs, actions)
+        return torch.minimum(value, q2(obs, actions)) if q2 is not None else value
+
     def _update_target(self) -> None:
         cfg = self.config
-        if cfg.tau > 0:
-            self.q_target_flat.data.lerp_(self.q_flat.data, cfg.tau)
-        elif self.updates % cfg.target_update_interval == 0:
-            self.q_target_flat.data.copy_(self.q_flat.data)
+        for _, flat, _, target_flat in self.critics:
+            if cfg.tau > 0:
+                target_flat.data.lerp_(flat.data, cfg.tau)
+            elif self.updates % cfg.target_update_interval == 0:
+                target_flat.data.copy_(flat.data)
 
     def _noise(self, num: int, batch: int) -> torch.Tensor:
         """xi ~ N(0, I) of shape (num, batch, d), in the preallocated buffer when it fits."""
@@ -249,10 +300,20 @@ class FastSQLAgent:
 
     # State -------------------------------------------------------------------------------
     def modules(self) -> dict[str, torch.nn.Module]:
-        return {"q": self.q, "q_target": self.q_target, "sampler": self.sampler}
+        out: dict[str, torch.nn.Module] = {
+            "q": self.q,
+            "q_target": self.q_target,
+            "sampler": self.sampler,
+        }
+        if self.config.double_q:
+            out.update(q2=self.q2, q2_target=self.q2_target)
+        return out
 
     def optimizers(self) -> dict[str, Adam]:
-        return {"q_optim": self.q_optim, "sampler_optim": self.sampler_optim}
+        out = {"q_optim": self.q_optim, "sampler_optim": self.sampler_optim}
+        if self.config.double_q:
+            out["q2_optim"] = self.q2_optim
+        return out
 
     def state(self) -> tuple[dict[str, torch.Tensor], dict]:
         """Tensors and JSON-able extras of `skilltransfer.agent.common.agent_state`."""
@@ -264,7 +325,10 @@ class FastSQLAgent:
         extra: dict | None = None,
         parts: tuple[str, ...] = ("q", "q_target", "sampler", "q_optim", "sampler_optim"),
     ) -> None:
-        """Load the named parts of a `state()` (either implementation's)."""
+        """Load the named parts of a `state()` (either implementation's; q2's parts follow
+        q's with double Q)."""
+        if self.config.double_q:
+            tensors, extra, parts = with_twin_q(tensors, extra, parts)
         updates = load_agent_state(
             self.modules(), self.optimizers(), tensors, extra, parts, self.device
         )

@@ -182,10 +182,17 @@ class QNetwork(_PairMLP):
 
     def action_gradient(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """grad_a Q(s, a), shaped like the broadcast actions (the SVGD driving term)."""
+        return self.value_and_action_gradient(obs, action)[1]
+
+    def value_and_action_gradient(
+        self, obs: torch.Tensor, action: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(Q(s, a), grad_a Q(s, a)): Q shaped like the broadcast leading axes, the gradient
+        like the broadcast actions."""
         out, trace = self.traced(obs, action)
         grad = trace.backward(torch.ones_like(out))
         assert grad is not None  # without parameter gradients, backward returns the input's
-        return grad
+        return out.squeeze(-1), grad
 
 
 class Sampler(_PairMLP):
