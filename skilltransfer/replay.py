@@ -13,12 +13,26 @@ Device. On the CPU the table is the one NumPy writes into. On a GPU the host tab
 memory) is the staging area and the device keeps a mirror: `sample` first copies the rows added
 since its last call (one asynchronous host-to-device copy, two when the ring wrapped), so
 training never waits on the host and the buffer never reads anything back.
+
+Saving. `save` writes the stored transitions (oldest first) and the sampling generator to a
+safetensors file beside the run, with a few identifying strings in its header; `restore`
+reads one back into a buffer of any capacity (keeping the newest rows), after checking it is a
+regular file of bounded size whose identity and shapes match. A resumed run then continues
+with the transitions it had, instead of refilling `train.min_replay` from the new policy.
 """
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 import torch
+
+from skilltransfer.registry.folder import UnsafeFile, fsync_dir, read_regular, write_new_file
+
+REPLAY_FILE = "replay.safetensors"
+HEADER_BYTES = 64 << 10  # bound on a saved buffer's safetensors header (a few short strings)
 
 
 class ReplayBuffer:
@@ -99,6 +113,72 @@ class ReplayBuffer:
         )
         return self._split(self._table.index_select(0, index))
 
+    # Saving ------------------------------------------------------------------------------
+    def save(self, path: Path, identity: dict[str, str]) -> None:
+        """Write the transitions (oldest first) and the sampling generator to `path`
+        atomically (a temporary file, fsync, rename); `identity` goes into the header."""
+        from safetensors.torch import save as save_safetensors
+
+        start = (self._next - self.size) % self.capacity
+        order = (torch.arange(self.size) + start) % self.capacity
+        tensors = {
+            "rows": self._host.index_select(0, order),
+            "generator": self.generator.get_state(),
+        }
+        data = save_safetensors(tensors, metadata={"width": str(self.width), **identity})
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:
+            write_new_file(tmp, data)
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+        fsync_dir(path.parent)
+
+    def restore(self, path: Path, identity: dict[str, str], max_rows: int) -> int:
+        """Load a `save`d buffer whose header holds `identity` and at most `max_rows` rows;
+        returns the rows kept (the newest, up to the capacity). Raises UnsafeFile with the
+        reason when the file is missing, not a regular file, too large, or does not match;
+        the buffer is unchanged then."""
+        from safetensors import SafetensorError
+        from safetensors.torch import load as load_safetensors
+
+        limit = max_rows * self.width * 4 + HEADER_BYTES
+        data = read_regular(path, limit)
+        try:
+            tensors = load_safetensors(data)
+            header = header_metadata(data)
+        except (SafetensorError, ValueError) as error:
+            raise UnsafeFile(f"{path.name} is not a safetensors file ({error})") from None
+        wanted = {"width": str(self.width), **identity}
+        wrong = [
+            f"{k}={header.get(k)!r} (this run: {v!r})"
+            for k, v in wanted.items()
+            if header.get(k) != v
+        ]
+        if wrong:
+            raise UnsafeFile(f"{path.name} does not match this run: {', '.join(wrong)}")
+        rows, state = tensors.get("rows"), tensors.get("generator")
+        if rows is None or state is None or set(tensors) != {"rows", "generator"}:
+            raise UnsafeFile(f"{path.name} holds {sorted(tensors)}, expected generator and rows")
+        if rows.dtype != torch.float32 or rows.ndim != 2 or rows.shape[1] != self.width:
+            raise UnsafeFile(f"{path.name}: rows are {rows.dtype} {tuple(rows.shape)}")
+        if rows.shape[0] > max_rows:
+            raise UnsafeFile(f"{path.name} has {rows.shape[0]} rows, more than {max_rows} steps")
+        if not torch.isfinite(rows).all():
+            raise UnsafeFile(f"{path.name} holds non-finite values")
+        check = torch.Generator(self.device)
+        try:
+            check.set_state(state)
+        except (RuntimeError, TypeError):
+            raise UnsafeFile(f"{path.name}: the sampling generator's state is invalid") from None
+        kept = rows[-self.capacity :]
+        count = kept.shape[0]
+        self._host[:count].copy_(kept)
+        self.size, self._next = count, count % self.capacity
+        self._unsynced = count
+        self.generator = check
+        return count
+
     def _split(self, rows: torch.Tensor) -> dict[str, torch.Tensor]:
         """Column views by field; scalars (reward, discount) as vectors."""
         out = {name: rows[:, cols] for name, cols in self._columns.items()}
@@ -120,3 +200,17 @@ class ReplayBuffer:
         self._copy_done = torch.cuda.Event()
         self._copy_done.record()
         self._in_flight = count
+
+
+def header_metadata(data: bytes) -> dict[str, str]:
+    """The `__metadata__` strings of a safetensors file's JSON header."""
+    import json
+
+    length = int.from_bytes(data[:8], "little")
+    if length > HEADER_BYTES or 8 + length > len(data):
+        raise ValueError("header length out of range")
+    header = json.loads(data[8 : 8 + length])
+    meta = header.get("__metadata__") if isinstance(header, dict) else None
+    if not isinstance(meta, dict):
+        raise ValueError("__metadata__ is not an object")
+    return {str(k): v for k, v in meta.items() if isinstance(v, str)}

@@ -213,8 +213,9 @@ def test_an_interrupted_run_saves_a_resumable_checkpoint_and_says_how(
     finished = registry.resolve("long")
     assert finished.ref == "long@v1" and finished.metadata["complete"] is True
     assert finished.metadata["env_steps"] == done + 60
-    # a resumed run refills train.min_replay (40) transitions, then updates again
-    assert finished.metadata["updates"] == interrupted.metadata["updates"] + 60 - 39
+    # the buffer saved at the interrupt comes back: the resumed run updates from its first step
+    assert "replay buffer restored" in err
+    assert finished.metadata["updates"] == interrupted.metadata["updates"] + 60
 
 
 # ------------------------------------------------ checkpoints that do not match their metadata

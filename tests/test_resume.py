@@ -8,6 +8,7 @@ import time
 
 from skilltransfer.cli import main
 from skilltransfer.registry import Registry
+from skilltransfer.replay import header_metadata
 
 ARGS = [
     "task=multigoal",
@@ -49,12 +50,43 @@ def test_killed_pretrain_resumes_step_count_and_optimiser(tmp_path, monkeypatch)
     assert done.version == 1 and done.metadata["complete"] is True
     assert done.metadata["env_steps"] == 400
     # updates start once min_replay (50) transitions are stored, i.e. at the 50th step; the
-    # resumed run continues the count and refills its fresh buffer the same way
+    # resumed run continues the count with the buffer saved beside the checkpoint, so it
+    # updates from its first step, unless the kill came between the checkpoint's save and its
+    # buffer's (then the buffer on disk is the previous save's, and the run refills 50 first)
     assert meta["updates"] == meta["env_steps"] - 49
-    expected = meta["updates"] + (400 - meta["env_steps"] - 49)
+    header = header_metadata((tmp_path / "run1" / "replay.safetensors").read_bytes())
+    refill = 0 if header["env_steps"] == str(meta["env_steps"]) else 49
+    expected = meta["updates"] + (400 - meta["env_steps"] - refill)
     assert done.metadata["updates"] == expected
     assert int(tensors["q_optim/0/step"]) == expected
     steps = [row["env_steps"] for row in done.metadata["eval_returns"]]
     assert steps == [0, 100, 200, 300, 400]
     evals = (tmp_path / "run2" / "eval.csv").read_text().splitlines()[1:]
     assert [int(r.split(",")[0]) for r in evals] == steps
+
+
+def test_resume_continues_with_the_saved_buffer_or_says_why_it_refills(
+    tmp_path, monkeypatch, capfd
+):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("SKILLTRANSFER_REGISTRY", raising=False)
+    short = [a for a in ARGS if not a.startswith("steps=")]
+    assert main(["pretrain", *short, "steps=200", "name=kept", "hydra.run.dir=a"]) == 0
+    assert main(["pretrain", *short, "steps=200", "name=lost", "hydra.run.dir=b"]) == 0
+    (tmp_path / "b" / "replay.safetensors").unlink()
+    capfd.readouterr()
+    registry = Registry()
+    for name, run in (("kept", "a2"), ("lost", "b2")):
+        assert main(["pretrain", f"resume={name}", "steps=300", f"hydra.run.dir={run}"]) == 0
+    log = capfd.readouterr().err
+    assert (
+        f"replay buffer restored: 200 transitions from {tmp_path / 'a' / 'replay.safetensors'}"
+        in log
+    )
+    assert "replay buffer not restored (replay.safetensors is missing): refilling 50" in log
+    # 151 updates in the first 200 steps; then 100 more with the buffer, 51 after a refill
+    assert registry.resolve("kept@v2").metadata["updates"] == 151 + 100
+    assert registry.resolve("lost@v2").metadata["updates"] == 151 + 51
+    # the resumed runs saved their own buffers, in their own folders; the first ones are intact
+    assert header_metadata((tmp_path / "a2" / "replay.safetensors").read_bytes())["env_steps"] == "300"
+    assert header_metadata((tmp_path / "a" / "replay.safetensors").read_bytes())["env_steps"] == "200"

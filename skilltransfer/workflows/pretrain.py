@@ -5,7 +5,9 @@ counts, evaluation history) with its own config. An unfinished checkpoint of thi
 continued in its own version; a finished one (given more steps) or one from outside this
 registry continues into a new version that records where it came from (`resumed_from`), so
 nothing saved is ever written over. Other keys may only repeat the checkpoint's values. The
-replay buffer is not saved, so a resumed run refills `train.min_replay` transitions first.
+replay buffer saved beside the checkpoint (`train.save_replay`, in the run folder the
+checkpoint's metadata names) is restored when it matches; else the resumed run refills
+`train.min_replay` transitions first, and says so.
 """
 
 from __future__ import annotations

@@ -31,7 +31,8 @@ from skilltransfer.episodes import run_episode
 from skilltransfer.errors import UserError
 from skilltransfer.provenance import provenance
 from skilltransfer.registry import Checkpoint, Registry
-from skilltransfer.replay import ReplayBuffer
+from skilltransfer.registry.folder import UnsafeFile
+from skilltransfer.replay import REPLAY_FILE, ReplayBuffer
 from skilltransfer.rollouts import RolloutLogger
 from skilltransfer.runlog import RunLog
 from skilltransfer.schema import TrainCommon
@@ -258,6 +259,8 @@ class Trainer:
             run_dir, cfg.steps, TRAIN_FIELDS, bool(cfg.tensorboard), cfg.task, self.env_steps
         )
         self.log.write(f"agent: {self.impl} implementation ({impl_reason})")
+        if resume and init is not None:
+            self.restore_replay(init.checkpoint)
         for row in self.eval_history:  # a resumed run's eval.csv holds the whole curve
             self.log.evals.write(row)
         # the current log window: losses stay on the device until the window closes
@@ -420,6 +423,22 @@ class Trainer:
         self.log.train(row)
         self._open_window()
 
+    def restore_replay(self, checkpoint: Checkpoint) -> None:
+        """Refill the buffer from the replay file beside the checkpoint's run, if it matches;
+        else say why, and training refills `train.min_replay` transitions first."""
+        meta = checkpoint.metadata
+        steps = int(meta["env_steps"])
+        identity = replay_identity(checkpoint.name, meta["task"], int(meta["seed"]), steps)
+        try:
+            if not isinstance(meta.get("run_dir"), str) or not meta["run_dir"]:
+                raise UnsafeFile("the checkpoint names no run folder")
+            path = Path(meta["run_dir"]) / REPLAY_FILE
+            kept = self.buffer.restore(path, identity, max_rows=steps)
+        except UnsafeFile as error:
+            self.log.write(f"replay buffer not restored ({error}): refilling {self.min_replay}")
+            return
+        self.log.write(f"replay buffer restored: {kept} transitions from {path}")
+
     def save(self, final: bool) -> Checkpoint:
         tensors, extra = self.agent.state()
         metadata = {
@@ -441,6 +460,9 @@ class Trainer:
             metadata["resumed_from"] = self.resumed_from
         checkpoint = self.registry.save(self.name, tensors, metadata, version=self.version)
         self.version = checkpoint.version
+        if self.cfg.train.save_replay:
+            identity = replay_identity(self.name, self.cfg.task, int(self.cfg.seed), self.env_steps)
+            self.buffer.save(self.run_dir / REPLAY_FILE, identity)
         if final:
             self.run_info.update(checkpoint=checkpoint.ref, eval_returns=self.eval_history)
             _write_json(self.run_dir / "run.json", self.run_info)
@@ -453,6 +475,11 @@ class Trainer:
         for recorder in (self.eval_recorder, self.train_recorder):
             if recorder is not None:
                 recorder.close()
+
+
+def replay_identity(name: str, task: str, seed: int, env_steps: int) -> dict[str, str]:
+    """What a saved replay buffer records of its run, and a resume checks."""
+    return {"name": name, "task": task, "seed": str(seed), "env_steps": str(env_steps)}
 
 
 def _write_json(path: Path, data: dict) -> None:
