@@ -5,10 +5,13 @@ start state (random joint angles) and observations (`orientations`: 14, `height`
 `velocity`: 9), so a checkpoint from one fits the others and the suite's walker tasks.
 Episodes last 25 s at a 0.025 s control timestep: 1000 steps.
 
-The reward is the suite's standing term times a speed term. Unlike `walker_run`, which adds
-1/6 of the standing term for any speed, there is no floor: in the backward task a walker that
-stands or runs forward earns nothing, and the broad task keeps the same shape so that what is
-learned on it (values included) carries over.
+The reward has `walker_run`'s shape, the standing term times (1 + 5 speed term) / 6, with a
+speed term that ignores the direction (broad) or pays backward motion only (target). The floor
+of 1/6 for standing matters: without it (r = stand * speed term) a 50k-step walker_run_any
+pretraining learned nothing (0.44 at 50k; docs/results.md), since a walker that has fallen
+earns nothing for getting up. In the target, standing still and running forward both earn the
+floor, backward running the rest; both tasks share the shape, so what is learned on the broad
+one (values included) carries over.
 """
 
 from __future__ import annotations
@@ -34,11 +37,16 @@ def _stand_reward(physics: walker.Physics) -> float:
     return (3 * standing + upright) / 4
 
 
+def _run_reward(physics: walker.Physics, speed: float) -> float:
+    """`walker_run`'s shape: stand * (1 + 5 speed_ramp(speed)) / 6 (a floor of stand / 6)."""
+    return _stand_reward(physics) * (1 + 5 * speed_ramp(speed, RUN_SPEED)) / 6
+
+
 class RunAny(walker.PlanarWalker):
     """Run forward or backward; the reward depends on the speed, not its sign.
 
-    r = stand * min(|v| / 8, 1), v the torso subtree's horizontal velocity (m/s) and
-    stand = (3 tolerance(torso height >= 1.2 m, margin 0.6) + (1 + torso_zz) / 2) / 4.
+    r = stand * (1 + 5 min(|v| / 8, 1)) / 6, v the torso subtree's horizontal velocity (m/s)
+    and stand = (3 tolerance(torso height >= 1.2 m, margin 0.6) + (1 + torso_zz) / 2) / 4.
     Episode 25 s, control timestep 0.025 s (1000 steps).
     """
 
@@ -46,13 +54,13 @@ class RunAny(walker.PlanarWalker):
         super().__init__(move_speed=RUN_SPEED, random=random)
 
     def get_reward(self, physics: walker.Physics) -> float:
-        return _stand_reward(physics) * speed_ramp(abs(physics.horizontal_velocity()), RUN_SPEED)
+        return _run_reward(physics, abs(physics.horizontal_velocity()))
 
 
 class RunBackward(walker.PlanarWalker):
-    """Run backward; standing still or moving forward earns nothing.
+    """Run backward; standing still or moving forward earns only the standing floor.
 
-    r = stand * min(max(-v, 0) / 8, 1), with v and stand as in `RunAny`.
+    r = stand * (1 + 5 min(max(-v, 0) / 8, 1)) / 6, with v and stand as in `RunAny`.
     Episode 25 s, control timestep 0.025 s (1000 steps).
     """
 
@@ -60,7 +68,7 @@ class RunBackward(walker.PlanarWalker):
         super().__init__(move_speed=RUN_SPEED, random=random)
 
     def get_reward(self, physics: walker.Physics) -> float:
-        return _stand_reward(physics) * speed_ramp(-physics.horizontal_velocity(), RUN_SPEED)
+        return _run_reward(physics, -physics.horizontal_velocity())
 
 
 def _environment(task: walker.PlanarWalker) -> control.Environment:

@@ -65,30 +65,34 @@ def test_run_any_pays_forward_and_backward_alike(task, run_speed):
         if task == "cheetah":
             assert forward == pytest.approx(min(speed / run_speed, 1.0), abs=1e-6)
     _set_planar_velocity(env, "rootx", 0.0)
-    assert _reward(env) == pytest.approx(0.0, abs=1e-9)
+    floor = 1 / 6 if task == "walker" else 0.0  # the walker's standing floor (rest pose: 1)
+    assert _reward(env) == pytest.approx(floor, abs=1e-6)
 
 
 @pytest.mark.parametrize("task", ["cheetah", "walker"])
 def test_run_backward_pays_nothing_for_forward_motion(task):
     env = make_env(f"{task}_run_backward")
     any_env = make_env(f"{task}_run_any")
+    _set_planar_velocity(env, "rootx", 0.0)
+    still = _reward(env)  # 0, or the walker's standing floor
     for speed in SPEEDS:
         _set_planar_velocity(env, "rootx", speed)
-        assert _reward(env) == pytest.approx(0.0, abs=1e-9)
+        assert _reward(env) == pytest.approx(still, abs=1e-9)
         _set_planar_velocity(env, "rootx", -speed)
         _set_planar_velocity(any_env, "rootx", -speed)
         # Backward, it pays exactly what the broad task pays.
         assert _reward(env) == pytest.approx(_reward(any_env), abs=1e-9)
-        assert _reward(env) > 0.0
+        assert _reward(env) > still
 
 
-def test_walker_reward_is_the_standing_term_times_speed():
+def test_walker_reward_is_the_standing_term_times_walker_runs_speed_shape():
     env = make_env("walker_run_any")
     _set_planar_velocity(env, "rootx", 4.0)  # rest pose: torso 1.3 m high, upright
     assert env.physics.torso_height() > 1.2
-    assert _reward(env) == pytest.approx(0.5, abs=1e-6)  # stand = 1, speed term 4 / 8
+    assert _reward(env) == pytest.approx((1 + 5 * 0.5) / 6, abs=1e-6)  # stand 1, speed 4 / 8
     _set_planar_velocity(env, "rootx", 4.0, rootz=-0.9)  # torso dropped to ~0.4 m
-    assert 0.0 < _reward(env) < 0.25
+    # stand falls to ~(3 * 0 + 1) / 4: only the upright quarter is left
+    assert _reward(env) == pytest.approx(0.25 * (1 + 5 * 0.5) / 6, rel=0.1)
 
 
 # Quadruped ------------------------------------------------------------------------------------
