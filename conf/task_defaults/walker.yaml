@@ -9,11 +9,23 @@
 # Fresh episodes: 299 deterministic, 284 stochastic. Q tracks the collected return (gap -2%),
 # the sampler is not saturated (1%), but its spread stays at 0.45-0.55 per dimension: the
 # policy stays broad, which points at the temperature. The single-Q default of the first
-# probe (hard copy, action-space SVGD, seed 0) gave 392 at 100k. Not tuned yet: the reward
-# scale sweep (the authors' walker used 10 on gym's larger rewards, so 100-300 here) is next.
-# As for cheetah, the agent above is passed as overrides until the fast path runs it.
+# probe (hard copy, action-space SVGD, seed 0) gave 392 at 100k.
+#
+# Reward scale (wave 4, same agent, seeds and metric; code 5b48409; `python
+# benchmarks/learning.py --tasks walker_walk --label wave4 agent.double_q=true
+# agent.svgd_space=pretanh agent.tau=0.005 agent.reward_scale=100` and =300):
+#   scale  30:  59 +- 18 at 20k, 128 +- 24 at 50k, 289 +- 80 at 100k, final/best 0.80
+#   scale 100:  66 +- 17 at 20k, 252 +- 38 at 50k, 325 +- 115 at 100k, final/best 0.88
+#   scale 300: 106 +- 20 at 20k, 103 +- 48 at 50k, 368 +- 249 at 100k, final/best 1.00
+# (IQM at 100k: 289 [200, 354], 325 [248, 457], 368 [193, 653]). The spread falls with the
+# scale (0.44, 0.27, 0.16 per dimension), the pessimism grows (Q against the collected
+# return -2%, -16%, -25%), and so does saturation at the box's faces (1%, 4%, 15%). Scale 100
+# is kept: the only one better at any checkpoint beyond its CI (50k), no sag, little
+# saturation. None comes near SAC's 847: the temperature was not what holds walker back.
+# As for cheetah, the agent above is passed as overrides (docs/performance.md: with it the
+# e2e speed target is not met).
 agent:
-  reward_scale: 30.0
+  reward_scale: 100.0
 steps: 100000
 eval:
   interval: 5000
