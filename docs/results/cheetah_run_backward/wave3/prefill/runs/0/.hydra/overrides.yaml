@@ -1,0 +1,14 @@
+- +task_defaults=cheetah
+- task=cheetah_run_backward
+- steps=20000
+- eval.interval=2000
+- registry=runs/transfer-registry
+- threads=1
+- rollouts.eval=False
+- agent.double_q=True
+- agent.svgd_space=pretanh
+- agent.tau=0.005
+- prefill_episodes=2
+- arm='/work/exp6/checkpoints/cheetah-run-any/v1'
+- seed=0
+- jobs=1
