@@ -1,0 +1,14 @@
+- +task_defaults=walker
+- task=walker_run_backward
+- steps=20000
+- eval.interval=2000
+- eval.episodes=5
+- registry=runs/transfer-registry
+- threads=1
+- rollouts.eval=False
+- agent.double_q=True
+- agent.svgd_space=pretanh
+- agent.tau=0.005
+- seed=2
+- arm='walker-run-any@v1'
+- jobs=1
