@@ -22,6 +22,11 @@ ARGS = [
 ]
 
 
+def saved_steps(run_dir) -> str:
+    """The env_steps recorded in a run folder's saved replay buffer."""
+    return header_metadata((run_dir / "replay.safetensors").read_bytes())["env_steps"]
+
+
 def test_killed_pretrain_resumes_step_count_and_optimiser(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.delenv("SKILLTRANSFER_REGISTRY", raising=False)
@@ -54,8 +59,7 @@ def test_killed_pretrain_resumes_step_count_and_optimiser(tmp_path, monkeypatch)
     # updates from its first step, unless the kill came between the checkpoint's save and its
     # buffer's (then the buffer on disk is the previous save's, and the run refills 50 first)
     assert meta["updates"] == meta["env_steps"] - 49
-    header = header_metadata((tmp_path / "run1" / "replay.safetensors").read_bytes())
-    refill = 0 if header["env_steps"] == str(meta["env_steps"]) else 49
+    refill = 0 if saved_steps(tmp_path / "run1") == str(meta["env_steps"]) else 49
     expected = meta["updates"] + (400 - meta["env_steps"] - refill)
     assert done.metadata["updates"] == expected
     assert int(tensors["q_optim/0/step"]) == expected
@@ -88,5 +92,5 @@ def test_resume_continues_with_the_saved_buffer_or_says_why_it_refills(
     assert registry.resolve("kept@v2").metadata["updates"] == 151 + 100
     assert registry.resolve("lost@v2").metadata["updates"] == 151 + 51
     # the resumed runs saved their own buffers, in their own folders; the first ones are intact
-    assert header_metadata((tmp_path / "a2" / "replay.safetensors").read_bytes())["env_steps"] == "300"
-    assert header_metadata((tmp_path / "a" / "replay.safetensors").read_bytes())["env_steps"] == "200"
+    assert saved_steps(tmp_path / "a2") == "300"
+    assert saved_steps(tmp_path / "a") == "200"
