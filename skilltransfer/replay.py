@@ -23,13 +23,12 @@ with the transitions it had, instead of refilling `train.min_replay` from the ne
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from skilltransfer.registry.folder import UnsafeFile, fsync_dir, read_regular, write_new_file
+from skilltransfer.registry.folder import UnsafeFile, read_regular, write_atomic
 
 REPLAY_FILE = "replay.safetensors"
 HEADER_BYTES = 64 << 10  # bound on a saved buffer's safetensors header (a few short strings)
@@ -125,14 +124,9 @@ class ReplayBuffer:
             "rows": self._host.index_select(0, order),
             "generator": self.generator.get_state(),
         }
-        data = save_safetensors(tensors, metadata={"width": str(self.width), **identity})
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        try:
-            write_new_file(tmp, data)
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
-        fsync_dir(path.parent)
+        write_atomic(
+            path, save_safetensors(tensors, metadata={"width": str(self.width), **identity})
+        )
 
     def restore(self, path: Path, identity: dict[str, str], max_rows: int) -> int:
         """Load a `save`d buffer whose header holds `identity` and at most `max_rows` rows;
@@ -145,10 +139,10 @@ class ReplayBuffer:
         limit = max_rows * self.width * 4 + HEADER_BYTES
         data = read_regular(path, limit)
         try:
-            tensors = load_safetensors(data)
             header = header_metadata(data)
-        except (SafetensorError, ValueError) as error:
+        except ValueError as error:
             raise UnsafeFile(f"{path.name} is not a safetensors file ({error})") from None
+        # identity first: another run's file is refused before its rows are read
         wanted = {"width": str(self.width), **identity}
         wrong = [
             f"{k}={header.get(k)!r} (this run: {v!r})"
@@ -157,6 +151,10 @@ class ReplayBuffer:
         ]
         if wrong:
             raise UnsafeFile(f"{path.name} does not match this run: {', '.join(wrong)}")
+        try:
+            tensors = load_safetensors(data)
+        except SafetensorError as error:
+            raise UnsafeFile(f"{path.name} is not a safetensors file ({error})") from None
         rows, state = tensors.get("rows"), tensors.get("generator")
         if rows is None or state is None or set(tensors) != {"rows", "generator"}:
             raise UnsafeFile(f"{path.name} holds {sorted(tensors)}, expected generator and rows")

@@ -269,6 +269,18 @@ def write_new_file(path: Path, data: bytes) -> None:
         os.fsync(file.fileno())
 
 
+def write_atomic(path: Path, data: bytes) -> None:
+    """Replace `path` with `data` all at once: a temporary file beside it, fsync, rename, and
+    the folder's entry made durable; a reader sees the old file or the new one, never a part."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        write_new_file(tmp, data)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    fsync_dir(path.parent)
+
+
 def fsync_dir(path: Path) -> None:
     """Make a folder's entries (new files, renames) durable; a no-op where unsupported."""
     with contextlib.suppress(OSError):

@@ -31,7 +31,7 @@ from skilltransfer.episodes import run_episode
 from skilltransfer.errors import UserError
 from skilltransfer.provenance import provenance
 from skilltransfer.registry import Checkpoint, Registry
-from skilltransfer.registry.folder import UnsafeFile
+from skilltransfer.registry.folder import UnsafeFile, write_atomic
 from skilltransfer.replay import REPLAY_FILE, ReplayBuffer
 from skilltransfer.rollouts import RolloutLogger
 from skilltransfer.runlog import RunLog
@@ -483,9 +483,7 @@ def replay_identity(name: str, task: str, seed: int, env_steps: int) -> dict[str
 
 
 def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=str))
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps(data, indent=2, default=str).encode())
 
 
 write_json = _write_json  # atomic JSON write; evaluate's run.json uses it too
