@@ -3,8 +3,9 @@
 For each of N seeds: a fine-tune from each REF and a from-scratch run on T, all with the same
 config (budget, evaluation schedule, temperature, reward scale, network sizes). A transferred
 arm is named after its source plus the transfer options that differ from plain transfer=all
-(`cheetah-any@v1+q_recentre`); to measure such a variant against an earlier comparison without
-rerunning its scratch seeds, run it with `scratch=false` and combine both with `--runs`. The runs go
+(`cheetah-any@v1+q_recentre`; a folder given by path is `NAME@vN#<weights digest>`). To measure
+such a variant against an earlier comparison without rerunning its scratch seeds, run it with
+`scratch=false` and combine both with `--runs`. The runs go
 through Hydra's launcher as one sweep: joblib on this machine by default (jobs and torch threads
 chosen so the cores are not oversubscribed), or SLURM with `hydra/launcher=slurm`. The report
 (metrics with bootstrap CIs, curves, markdown and HTML) is written into the run folder.
@@ -35,6 +36,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from skilltransfer.config import CONF_DIR, load_config, save_config, task_defaults_overrides
 from skilltransfer.errors import UserError
+from skilltransfer.registry import WEIGHTS_FILE, Checkpoint
 from skilltransfer.report import build_report, few_seeds_warning, find_runs, group_by_arm
 from skilltransfer.workflows.checks import check_run_folder
 from skilltransfer.workflows.finetune import prepare, transfer_variant
@@ -60,10 +62,24 @@ def run_job(cfg: DictConfig) -> str:
             return train(cfg, run_dir, name=name, arm="scratch").ref
         init = prepare(cfg.arm, cfg, overrides=[])
         source, variant = init.reference, transfer_variant(cfg)
-        arm = "+".join([source, *variant])  # e.g. cheetah-any@v1+q_recentre
+        arm = "+".join([arm_label(init.checkpoint, source), *variant])  # cheetah-any@v1+q_recentre
         tag = "".join("-" + word.replace("=", "") for word in variant)
         name = cfg.name or f"{cfg.task}-from-{init.checkpoint.name}{tag}-seed{cfg.seed}"
         return train(cfg, run_dir, name=name, arm=arm, init=init, parent=source).ref
+
+
+def arm_label(checkpoint: Checkpoint, reference: str) -> str:
+    """What reports call an arm transferred from `checkpoint`, recorded as `reference`.
+
+    A registry checkpoint is its NAME@vN. A folder given by path is recorded by its absolute
+    path (the lineage must stay loadable), which would put one machine's paths into every
+    legend and table; it is shown as NAME@vN#<first 8 hex digits of its weights' SHA-256>
+    instead, which still tells apart two folders that carry the same name and version.
+    """
+    if reference == checkpoint.ref:
+        return reference
+    digest = str(checkpoint.metadata.get("files", {}).get(WEIGHTS_FILE, ""))[:8]
+    return f"{checkpoint.ref}#{digest}" if digest else checkpoint.ref
 
 
 class _PrefixedLines(io.TextIOBase):
