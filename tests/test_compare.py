@@ -78,7 +78,7 @@ def test_compare_transfer_sweep_report_and_rebuild(pretrained, capfd):
     assert (rebuilt / "metrics.json").read_bytes() == live["metrics.json"]
     commands = json.loads((rebuilt / "reproduce.json").read_text())["commands"]
     assert commands == [*json.loads(live["reproduce.json"])["commands"], commands[-1]]
-    assert "--runs" in commands[-1]
+    assert commands[-1].startswith("skilltransfer compare-transfer --runs ")
     # hydra.run.dir is honoured, and never an existing report's folder
     assert main(["compare-transfer", "--runs", str(cmp / "runs"), "hydra.run.dir=again"]) == 0
     assert (pretrained / "again" / "metrics.json").read_bytes() == live["metrics.json"]

@@ -228,7 +228,10 @@ def rebuild(argv: list[str]) -> int:
                 break
             out = home / f"rebuilt_{stamp}_{suffix}"
     extra = _reproduce(home)
-    extra["commands"] = [*extra.get("commands", []), shlex.join(["skilltransfer", *argv])]
+    extra["commands"] = [
+        *extra.get("commands", []),
+        shlex.join(["skilltransfer", "compare-transfer", *argv]),
+    ]
     paths = build_report(dirs, out, threshold=values.get("threshold"), extra=extra)
     print(f"report: {paths['markdown']}")
     _warn_few_seeds(paths)
