@@ -118,3 +118,9 @@ def test_auto_picks_fast_on_the_cpu_and_reference_elsewhere():
         resolve_impl(SQLConfig(impl="fast"), "cuda")
     with pytest.raises(ValueError, match="agent.impl"):
         resolve_impl(SQLConfig(impl="turbo"), "cpu")
+    # the policy proposal of the soft value is the reference's alone, for now
+    policy_value = SQLConfig(value_proposal="policy")
+    impl, why = resolve_impl(policy_value, "cpu")
+    assert impl == "reference" and "value_proposal=policy" in why
+    with pytest.raises(ValueError, match="value_proposal=policy"):
+        FastSQLAgent(OBS, ACT, policy_value)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from skilltransfer.agent.common import soft_value
+from skilltransfer.agent.common import policy_proposal, sampled_soft_value, soft_value
 
 
 def exact_soft_value(c: float, centre: np.ndarray, alpha: float) -> float:
@@ -43,3 +43,69 @@ def test_soft_value_of_constant_q_is_q_plus_log_volume():
     q = torch.full((3, 16), 1.5)
     v = soft_value(q, alpha=2.0, act_dim=3)
     torch.testing.assert_close(v, torch.full((3,), 1.5 + 2.0 * 3 * math.log(2.0)))
+
+
+def gaussian_q(actions: torch.Tensor, c: float, centre: np.ndarray) -> torch.Tensor:
+    return -c * ((actions - torch.as_tensor(centre)) ** 2).sum(-1)
+
+
+def proposal_trials(c, centre, alpha, num, proposal, trials=300, seed=0):
+    """`trials` estimates of V for Q = -c ||a - centre||^2, each with `num` samples."""
+    generator = torch.Generator().manual_seed(seed)
+    dim = len(centre)
+    # the sampler's particles: draws from exp(Q / alpha) itself (a Gaussian, clipped to the box)
+    std = math.sqrt(alpha / (2 * c))
+    out = []
+    for _ in range(trials):
+        if proposal == "uniform":
+            a = torch.rand(num, dim, generator=generator, dtype=torch.float64) * 2 - 1
+            out.append(float(soft_value(gaussian_q(a, c, centre), alpha, dim)))
+        else:
+            noise = torch.randn(1, num, dim, generator=generator, dtype=torch.float64)
+            particles = (torch.as_tensor(centre) + std * noise).clamp(-1, 1)
+            a, log_q = policy_proposal(particles, num, generator)
+            out.append(float(sampled_soft_value(gaussian_q(a[0], c, centre), log_q[0], alpha)))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("proposal", ["uniform", "policy"])
+def test_both_proposals_are_unbiased_inside_the_log(proposal):
+    """E[exp(V_K / alpha)] is the integral of exp(Q / alpha) over the box, for either q."""
+    c, centre, alpha = 3.0, np.array([0.4, -0.6, 0.1]), 1.0
+    exact = math.exp(exact_soft_value(c, centre, alpha) / alpha)
+    values = np.exp(proposal_trials(c, centre, alpha, 16, proposal, trials=2000) / alpha)
+    standard_error = values.std() / math.sqrt(len(values))
+    assert abs(values.mean() - exact) < 4 * standard_error
+
+
+def test_policy_proposal_is_far_less_biased_for_a_peaked_q():
+    """The paper's uniform samples see a sharp peak in 6-D rarely: V_16 falls far below V
+    (the log of a mean of few large terms); samples near the sampler's particles do not."""
+    c, centre, alpha = 40.0, np.array([0.5, -0.3, 0.2, 0.7, -0.8, 0.0]), 1.0
+    exact = exact_soft_value(c, centre, alpha)
+    uniform = proposal_trials(c, centre, alpha, 16, "uniform") - exact
+    policy = proposal_trials(c, centre, alpha, 16, "policy") - exact
+    assert uniform.mean() < -3.0  # biased low by several units
+    assert abs(policy.mean()) < 0.2 * abs(uniform.mean())
+    assert np.sqrt((policy**2).mean()) < 0.2 * np.sqrt((uniform**2).mean())
+
+
+def test_policy_proposal_shares_box_and_degenerate_particles():
+    generator = torch.Generator().manual_seed(0)
+    # every particle at one corner of the box: sigma falls back to its floor, V stays finite
+    particles = torch.ones(5, 8, 3)
+    actions, log_q = policy_proposal(particles, 16, generator)
+    assert actions.shape == (5, 16, 3) and log_q.shape == (5, 16)
+    uniform_part = actions[:, :4]  # a quarter of the samples are uniform on the box
+    assert (uniform_part.abs() <= 1).all()
+    outside = (actions.abs() > 1).any(-1)
+    assert outside.any()  # half of a Gaussian at the corner lies outside in each dimension
+    assert torch.isinf(log_q[outside]).all() and (log_q[outside] > 0).all()
+    assert torch.isfinite(log_q[~outside]).all()
+    v = sampled_soft_value(torch.zeros(5, 16), log_q, alpha=1.0)
+    assert torch.isfinite(v).all()
+    # a constant Q: the estimate averages 1 / q over the box's samples, around log of its volume
+    many = sampled_soft_value(
+        torch.zeros(1, 4096), policy_proposal(particles[:1], 4096, generator)[1], 1.0
+    )
+    assert abs(float(many) - 3 * math.log(2.0)) < 0.1

@@ -20,6 +20,13 @@ from skilltransfer.agent.config import SVGD_SPACES, SQLConfig
 INIT_SEED_OFFSET = 2**31
 
 
+# The policy proposal of the soft value (`policy_proposal`): its Gaussian part is this much wider
+# than the sampler's particles (a proposal wider than its target keeps the importance weights
+# bounded), and never narrower than this in any dimension.
+PROPOSAL_WIDTH = 1.0
+PROPOSAL_MIN_STD = 0.05
+
+
 def mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
     """Fully connected ReLU network; the last layer is linear."""
     if not hidden:
@@ -53,10 +60,56 @@ def soft_value(q_values: torch.Tensor, alpha: float, act_dim: int) -> torch.Tens
 
     V = alpha * (logsumexp_k(Q(s, a_k) / alpha) - log K + d log 2),  a_k ~ U(-1, 1)^d.
     """
+    return sampled_soft_value(q_values, -act_dim * math.log(2.0), alpha)
+
+
+def sampled_soft_value(
+    q_values: torch.Tensor, log_q: torch.Tensor | float, alpha: float
+) -> torch.Tensor:
+    """The soft value by importance sampling from a proposal q, over dim -1:
+
+    V = alpha * (logsumexp_k(Q(s, a_k) / alpha - log q(a_k)) - log K),  a_k ~ q,
+
+    an estimate of alpha log integral_box exp(Q / alpha) da (log q = +inf where q's samples
+    leave the box: they add nothing). Unbiased inside the log, biased low outside it (Jensen);
+    the closer q is to exp(Q / alpha), the smaller the bias.
+    """
     num = q_values.shape[-1]
-    return alpha * (
-        torch.logsumexp(q_values / alpha, dim=-1) - math.log(num) + act_dim * math.log(2.0)
+    return alpha * (torch.logsumexp(q_values / alpha - log_q, dim=-1) - math.log(num))
+
+
+def policy_proposal(
+    particles: torch.Tensor, num: int, generator: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """`num` actions per state for the soft value, drawn near the sampler, and log q of each.
+
+    particles: (B, P, d) sampler actions per state. q is a defensive mixture fitted to them:
+    N(mu, diag sigma^2), mu and sigma the particles' mean and spread per dimension (sigma
+    widened by PROPOSAL_WIDTH, at least PROPOSAL_MIN_STD), and the uniform density on the
+    box. A fixed share of the samples comes from each part (a quarter uniform, at least
+    one), and every sample is weighted by the whole mixture with those shares (the balance
+    heuristic of multiple importance sampling), so the estimate stays unbiased inside the log
+    and never has fewer than one sample in the box. Returns actions (B, num, d) and log q
+    (B, num), +inf outside the box.
+    """
+    batch, _, dim = particles.shape
+    num_uniform = max(1, num // 4)
+    num_gauss = num - num_uniform
+    mu = particles.mean(dim=1, keepdim=True)  # (B, 1, d)
+    sigma = (particles.std(dim=1, keepdim=True) * PROPOSAL_WIDTH).clamp_min(PROPOSAL_MIN_STD)
+    device = particles.device
+    uniform = torch.rand(batch, num_uniform, dim, generator=generator, device=device) * 2 - 1
+    normal = torch.randn(batch, num_gauss, dim, generator=generator, device=device)
+    actions = torch.cat([uniform, mu + sigma * normal], dim=1)  # (B, K, d)
+    log_gauss = (
+        -0.5 * ((actions - mu) / sigma).square() - sigma.log() - 0.5 * math.log(2 * math.pi)
+    ).sum(-1)
+    log_uniform = torch.full_like(log_gauss, -dim * math.log(2.0))
+    log_q = torch.logaddexp(
+        log_uniform + math.log(num_uniform / num), log_gauss + math.log(num_gauss / num)
     )
+    inside = (actions.abs() <= 1.0).all(-1)
+    return actions, torch.where(inside, log_q, torch.full_like(log_q, math.inf))
 
 
 def schedule(config: SQLConfig, updates: int) -> tuple[float, int]:

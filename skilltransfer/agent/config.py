@@ -13,6 +13,7 @@ from skilltransfer.options import check_ranges, option
 
 IMPLS = ("auto", "reference", "fast")
 SVGD_SPACES = ("action", "pretanh")
+VALUE_PROPOSALS = ("uniform", "policy")
 
 
 @dataclass
@@ -33,7 +34,13 @@ class SQLConfig:
         30.0, "rewards are multiplied by this (1 / alpha in the authors' code)", gt=0
     )
     batch_size: int = option(128, "minibatch size", ge=1)
-    value_particles: int = option(16, "K uniform action samples for the soft value", ge=1)
+    value_particles: int = option(16, "K action samples for the soft value", ge=1)
+    value_proposal: str = option(
+        "uniform",
+        "where the soft value's K samples come from: uniform on the box (the paper) | policy "
+        "(a mixture fitted to K sampler particles, a quarter uniform)",
+        choices=VALUE_PROPOSALS,
+    )
     svgd_particles: int = option(16, "M sampler particles per state (fixed + updated)", ge=2)
     kernel_update_ratio: float = option(
         0.5, "fraction of the M particles that are fixed", gt=0, lt=1

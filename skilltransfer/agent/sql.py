@@ -28,8 +28,9 @@ soft value is unchanged), but the Jacobian's -2a pulls particles back from the f
 where a tanh saturates and its gradient vanishes.
 
 Options beyond the paper: clipped double Q (`double_q`, softlearning's SQL: the minimum of two
-Q networks in the target and in the SVGD energy), Polyak targets (`tau`), and the paper's
-fine-tuning schedule (`anneal_updates`: alpha and the fixed particles annealed).
+Q networks in the target and in the SVGD energy), Polyak targets (`tau`), the soft value's
+samples drawn near the sampler's particles instead of uniformly (`value_proposal: policy`), and
+the paper's fine-tuning schedule (`anneal_updates`: alpha and the fixed particles annealed).
 """
 
 from __future__ import annotations
@@ -47,6 +48,8 @@ from skilltransfer.agent.common import (
     init_mlp_,
     load_agent_state,
     mlp,
+    policy_proposal,
+    sampled_soft_value,
     schedule,
     soft_value,
     with_twin_q,
@@ -153,13 +156,23 @@ class SQLAgent:
         alpha, num_fixed = schedule(cfg, self.updates)
         obs, action = batch["obs"], batch["action"]
 
-        # Soft value of the next state by importance sampling with the uniform proposal
-        # (eq. 10 with q_a' = 2^-d), K samples shared by the batch:
-        #   V(s') = alpha log E_{a'~U}[exp(Q_target(s', a') / alpha) / q(a')]
-        uniform = self._uniform(cfg.value_particles)  # (K, d)
+        # Soft value of the next state by importance sampling (eq. 10), K samples a' ~ q:
+        #   V(s') = alpha log E_{a'~q}[exp(Q_target(s', a') / alpha) / q(a')]
+        # with the paper's uniform q = 2^-d (the K samples shared by the batch), or q fitted
+        # to the sampler's particles at s' (`policy_proposal`), whose log is far less biased
+        # when exp(Q / alpha) is peaked (benchmarks/value_bias.py measures both).
+        next_obs = batch["next_obs"]
         with torch.no_grad():
-            q_next = self._q_min(batch["next_obs"].unsqueeze(1), uniform, target=True)
-            v_next = soft_value(q_next.squeeze(-1), alpha, self.act_dim)  # (B,)
+            if cfg.value_proposal == "uniform":
+                uniform = self._uniform(cfg.value_particles)  # (K, d)
+                q_next = self._q_min(next_obs.unsqueeze(1), uniform, target=True).squeeze(-1)
+                v_next = soft_value(q_next, alpha, self.act_dim)  # (B,)
+            else:
+                noise = self._noise(cfg.value_particles, next_obs.shape[0])
+                particles = torch.tanh(self.sampler(next_obs, noise)).transpose(0, 1)  # (B, K, d)
+                actions, log_q = policy_proposal(particles, cfg.value_particles, self.generator)
+                q_next = self._q_min(next_obs.unsqueeze(1), actions, target=True).squeeze(-1)
+                v_next = sampled_soft_value(q_next, log_q, alpha)  # (B,)
             # soft Bellman target (eq. 11): y = reward_scale r + gamma (1 - done) V(s')
             target = cfg.reward_scale * batch["reward"] + cfg.gamma * batch["discount"] * v_next
 

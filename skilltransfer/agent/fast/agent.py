@@ -6,8 +6,9 @@ products; the losses below name the gradient each one feeds), and each network's
 live in one flat vector that a single Adam step updates (`optim`). Acting on the CPU runs the
 sampler's one-row forward pass in NumPy. Same initial weights, random stream, checkpoint format
 and update as the reference (`tests/test_agent_equivalence.py`), with every option of the
-reference (clipped double Q, both SVGD spaces, the fine-tuning schedule); `supports` names
-what it lacks (devices other than the CPU), for which `agent.impl=auto` picks the reference.
+reference but one (clipped double Q, both SVGD spaces, the fine-tuning schedule); `supports`
+names what it lacks (devices other than the CPU, `value_proposal: policy`), for which
+`agent.impl=auto` picks the reference.
 Why and how fast: docs/performance.md.
 """
 
@@ -38,6 +39,8 @@ def supports(config: SQLConfig, device: torch.device) -> str | None:
     """None if the fast path runs `config` on `device`, else what it lacks (one phrase)."""
     if device.type != "cpu":
         return f"device {device.type} (the fast path is CPU-only)"
+    if config.value_proposal != "uniform":
+        return f"value_proposal={config.value_proposal} (reference only until it is measured)"
     return None
 
 
