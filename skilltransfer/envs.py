@@ -101,19 +101,19 @@ def _custom_tasks() -> list[TaskInfo]:
         TaskInfo(
             "walker_run_any",
             "walker",
-            "broad: run forward or backward, r = stand * min(|v|/8, 1)",
+            "broad: run forward or backward, r = stand * (1 + 5 min(|v|/8, 1)) / 6",
             _custom(walker.run_any),
         ),
         TaskInfo(
             "walker_run_backward",
             "walker",
-            "target: run backward, r = stand * min(max(-v, 0)/8, 1)",
+            "target: run backward, r = stand * (1 + 5 min(max(-v, 0)/8, 1)) / 6",
             _custom(walker.run_backward),
         ),
         TaskInfo(
             "quadruped_run_any",
             "quadruped",
-            "broad: run in any direction, r = upright * min(|v_xy|/5, 1)",
+            "broad: run in any direction, r = upright * (1 + min(|v_xy|/5, 1)) / 2",
             _custom(quadruped.run_any),
         ),
         TaskInfo(

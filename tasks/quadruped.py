@@ -125,14 +125,18 @@ class _QuadrupedTask(quadruped.Move):
 class RunAny(_QuadrupedTask):
     """Run in any horizontal direction; the reward depends on the speed only.
 
-    r = upright * min(||v_xy|| / 5, 1), v_xy the torso's horizontal velocity in the world
-    frame (m/s), upright = (1 + torso_zz) / 2. Episode 20 s, control timestep 0.02 s
+    r = upright * (1 + min(||v_xy|| / 5, 1)) / 2, v_xy the torso's horizontal velocity in the
+    world frame (m/s), upright = (1 + torso_zz) / 2: the suite's quadruped_run shape (its move
+    term is 1/2 at rest, 1 at 5 m/s), with the speed in any direction instead of forward.
+    The floor matters: without it (r = upright * min(||v_xy|| / 5, 1)) a quadruped that has
+    not learned to move earns nearly nothing for being upright, and pretrainings of 113k and
+    70k steps learned nothing (docs/results.md). Episode 20 s, control timestep 0.02 s
     (1000 steps).
     """
 
     def get_reward(self, physics: Physics) -> float:
         speed = float(np.linalg.norm(physics.world_velocity()[:2]))
-        return upright(physics) * speed_ramp(speed, RUN_SPEED)
+        return upright(physics) * (1 + speed_ramp(speed, RUN_SPEED)) / 2
 
 
 class Goal(_QuadrupedTask):

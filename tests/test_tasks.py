@@ -108,8 +108,10 @@ def test_quadruped_run_any_is_direction_invariant():
             _set_quadruped(env, yaw=yaw, velocity=velocity)
             np.testing.assert_allclose(env.physics.world_velocity()[:2], velocity, atol=1e-9)
             rewards.append(_reward(env))
-    # Upright (upright term 1), so the reward is the speed term: 3 / 5.
-    np.testing.assert_allclose(rewards, speed / 5.0, atol=1e-6)
+    # Upright (upright term 1), so the reward is the suite's run shape: (1 + 3 / 5) / 2.
+    np.testing.assert_allclose(rewards, (1 + speed / 5.0) / 2, atol=1e-6)
+    _set_quadruped(env, velocity=(0.0, 0.0))
+    assert _reward(env) == pytest.approx(0.5, abs=1e-6)  # the floor for standing upright
 
 
 def test_quadruped_upright_term_scales_the_reward():
