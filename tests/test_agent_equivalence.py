@@ -68,6 +68,10 @@ VARIANTS = {
     "pretanh": replace(CONFIG, svgd_space="pretanh"),
     "anneal": replace(CONFIG, anneal_updates=20, alpha_final=0.05),
     "wave3": replace(CONFIG, double_q=True, svgd_space="pretanh", tau=0.005),
+    "policy_value": replace(CONFIG, value_proposal="policy"),
+    "wave3_policy_value": replace(
+        CONFIG, double_q=True, svgd_space="pretanh", tau=0.005, value_proposal="policy"
+    ),
 }
 
 
@@ -118,9 +122,3 @@ def test_auto_picks_fast_on_the_cpu_and_reference_elsewhere():
         resolve_impl(SQLConfig(impl="fast"), "cuda")
     with pytest.raises(ValueError, match="agent.impl"):
         resolve_impl(SQLConfig(impl="turbo"), "cpu")
-    # the policy proposal of the soft value is the reference's alone, for now
-    policy_value = SQLConfig(value_proposal="policy")
-    impl, why = resolve_impl(policy_value, "cpu")
-    assert impl == "reference" and "value_proposal=policy" in why
-    with pytest.raises(ValueError, match="value_proposal=policy"):
-        FastSQLAgent(OBS, ACT, policy_value)

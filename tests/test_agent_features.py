@@ -1,6 +1,6 @@
 """Features beyond the paper's update, in both implementations: clipped double Q and the
-fine-tuning schedule (annealed temperature, fewer fixed SVGD particles); and, in the reference
-alone, the soft value's policy proposal."""
+fine-tuning schedule (annealed temperature, fewer fixed SVGD particles), the soft value's
+policy proposal."""
 
 import math
 
@@ -89,15 +89,13 @@ def test_updates_run_through_the_whole_schedule_with_finite_losses(agent_class):
         assert all(torch.isfinite(v) for v in losses.values())
 
 
-def test_policy_proposal_target_of_a_constant_q_is_q_plus_log_volume():
+def test_policy_proposal_target_of_a_constant_q_is_q_plus_log_volume(agent_class):
     """value_proposal=policy: with a constant Q, V is Q + alpha d log 2 up to the estimate's
     noise (the importance weights average to the box's volume), and the losses stay finite
     through updates whatever the particles do."""
-    from skilltransfer.agent.sql import SQLAgent
-
     config = SQLConfig(value_proposal="policy", double_q=True, alpha=0.5, reward_scale=1.0)
     config.value_particles = 256
-    agent = SQLAgent(3, 2, config, seed=0)
+    agent = agent_class(3, 2, config, seed=0)
     constant(agent.q_target, 3.0)
     constant(agent.q2_target, 3.0)
     losses = agent.update(batch())

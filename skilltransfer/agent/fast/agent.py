@@ -6,8 +6,8 @@ products; the losses below name the gradient each one feeds), and each network's
 live in one flat vector that a single Adam step updates (`optim`). Acting on the CPU runs the
 sampler's one-row forward pass in NumPy. Same initial weights, random stream, checkpoint format
 and update as the reference (`tests/test_agent_equivalence.py`), with every option of the
-reference but one (clipped double Q, both SVGD spaces, the fine-tuning schedule); `supports`
-names what it lacks (devices other than the CPU, `value_proposal: policy`), for which
+reference (clipped double Q, both SVGD spaces, both proposals of the soft value, the
+fine-tuning schedule); `supports` names what it lacks (devices other than the CPU), for which
 `agent.impl=auto` picks the reference.
 Why and how fast: docs/performance.md.
 """
@@ -25,6 +25,8 @@ from skilltransfer.agent.common import (
     init_generator,
     init_mlp_,
     load_agent_state,
+    policy_proposal,
+    sampled_soft_value,
     schedule,
     soft_value,
     with_twin_q,
@@ -39,8 +41,6 @@ def supports(config: SQLConfig, device: torch.device) -> str | None:
     """None if the fast path runs `config` on `device`, else what it lacks (one phrase)."""
     if device.type != "cpu":
         return f"device {device.type} (the fast path is CPU-only)"
-    if config.value_proposal != "uniform":
-        return f"value_proposal={config.value_proposal} (reference only until it is measured)"
     return None
 
 
@@ -187,11 +187,20 @@ class FastSQLAgent:
         alpha, num_fixed = schedule(cfg, self.updates)
         obs, action = batch["obs"], batch["action"]
 
-        # V(s') = alpha log E_{a'~U}[exp(Q_target(s', a') / alpha) / 2^-d], K samples shared
-        # by the batch (with double Q, of min(Q1_target, Q2_target))
-        uniform = self._uniform(cfg.value_particles)  # (K, d)
-        q_next = self._q_min(batch["next_obs"].unsqueeze(1), uniform, target=True)  # (B, K)
-        v_next = soft_value(q_next, alpha, self.act_dim)
+        # V(s') = alpha log E_{a'~q}[exp(Q_target(s', a') / alpha) / q(a')], K samples, with
+        # q = 2^-d (shared by the batch) or fitted to the sampler at s' (`value_proposal`);
+        # with double Q, of min(Q1_target, Q2_target)
+        next_obs = batch["next_obs"]
+        if cfg.value_proposal == "uniform":
+            uniform = self._uniform(cfg.value_particles)  # (K, d)
+            q_next = self._q_min(next_obs.unsqueeze(1), uniform, target=True)  # (B, K)
+            v_next = soft_value(q_next, alpha, self.act_dim)
+        else:
+            noise = self._noise(cfg.value_particles, next_obs.shape[0])  # (K, B, d)
+            particles = self.sampler(next_obs, noise).transpose(0, 1)  # (B, K, d)
+            actions, log_q = policy_proposal(particles, cfg.value_particles, self.generator)
+            q_next = self._q_min(next_obs.unsqueeze(1), actions, target=True)  # (B, K)
+            v_next = sampled_soft_value(q_next, log_q, alpha)
         # y = reward_scale r + gamma discount V(s'), loss L = 0.5 mean_B (Q(s, a) - y)^2 per Q
         target = cfg.reward_scale * batch["reward"] + cfg.gamma * batch["discount"] * v_next
         losses = []
