@@ -24,13 +24,16 @@
 # deterministic, 194 stochastic. (Wall-clock for 100k, 25.8 min against 27.2 for the hard copy
 # as two 1-thread runs side by side, does not compare speed: wave 1 shared the cores with other
 # work; the e2e figure below does.) Double Q alone removed the collapses (wave 2: 115 +- 46 at 50k); pre-tanh SVGD
-# took the sampler off the faces (140 +- 42 at 50k). It is the winner, but not yet the default:
-# only the reference agent runs double Q and pre-tanh SVGD, and with it `pretrain
+# took the sampler off the faces (140 +- 42 at 50k). It is the winner, but not the default: at
+# first only the reference agent ran double Q and pre-tanh SVGD, and with it `pretrain
 # task=cheetah_run` trains at 96.6 steps/s against SB3 SAC's 76.8 (1.26x; `benchmarks/run.py
 # --only e2e --reps 1` while cheetah.yaml set them, 2 threads, quiet machine; the numbers are in
 # benchmarks/results/e2e_reference_dq_pretanh_polyak.json), below docs/performance.md's 1.5x target that
-# the fast path meets (3.13x). It becomes the default when the fast path supports both. Until
-# then: `agent.double_q=true agent.svgd_space=pretanh agent.tau=0.005` (the shipped skill
+# the fast path meets (3.13x). The fast path runs both since 7b3302d, and with them as these
+# defaults `benchmarks/run.py --only e2e --reps 2` gave 1.37x (ours 107.0 / 99.7 steps/s, SB3
+# 74.4 / 76.0; benchmarks/results/e2e_fast_dq_pretanh_polyak.json): double Q costs 1.5x the
+# products of an update, so the target still fails and the winner stays opt-in here:
+# `agent.double_q=true agent.svgd_space=pretanh agent.tau=0.005` (the shipped skill
 # checkpoints/cheetah-run-any/v1 and every wave-3 result used it).
 agent:
   reward_scale: 30.0
