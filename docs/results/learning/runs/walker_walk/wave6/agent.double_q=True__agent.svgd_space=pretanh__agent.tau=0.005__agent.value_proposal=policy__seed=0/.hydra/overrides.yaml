@@ -1,0 +1,13 @@
+- +task_defaults=walker
+- task=walker_walk
+- arm=scratch
+- seed=0
+- steps=100000
+- jobs=1
+- threads=1
+- rollouts.eval=False
+- registry=/work/exp8/runs/learning-registry
+- agent.double_q=True
+- agent.svgd_space=pretanh
+- agent.tau=0.005
+- agent.value_proposal=policy
