@@ -24,6 +24,17 @@
 # saturation. None comes near SAC's 847: the temperature was not what holds walker back.
 # As for cheetah, the agent above is passed as overrides (docs/performance.md: with it the
 # e2e speed target is not met).
+#
+# The soft value (waves 5-6, docs/results.md; benchmarks/value_bias.py): at the wave-4 scale-100
+# checkpoints' states, V from K = 16 uniform samples is 14-31 per step below V (scaled rewards
+# are at most 100 per step), unevenly over states; K = 50 removes a third of it. Drawing the K
+# samples near the sampler (`agent.value_proposal=policy`) cuts it 2-6x, and trained with it
+# (`python benchmarks/learning.py --tasks walker_walk --label wave6 agent.double_q=true
+# agent.svgd_space=pretanh agent.tau=0.005 agent.value_proposal=policy`, seeds 0-2, code
+# ea36c70): 104 +- 30 at 20k, 222 +- 99 at 50k, 432 +- 163 at 100k (IQM 432 [253, 571]; per
+# seed 472 / 253 / 571 against wave 4's 269 / 248 / 457), final/best 0.95, fresh episodes
+# 426 / 440. Ahead at every seed, intervals still overlapping, 600 not reached: kept opt-in
+# until more seeds separate it. One seed of K = 50 uniform (wave 5): 325 at 100k.
 agent:
   reward_scale: 100.0
 steps: 100000
