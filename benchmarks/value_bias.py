@@ -35,7 +35,7 @@ import numpy as np
 import torch
 
 from skilltransfer.agent.common import policy_proposal, sampled_soft_value, soft_value
-from skilltransfer.envs import make_env
+from skilltransfer.envs import ObservationFlattener, make_env
 from skilltransfer.errors import UserError
 from skilltransfer.policy import load_policy
 
@@ -45,10 +45,11 @@ CHUNK = 4096  # uniform actions per forward pass, so a large K fits in memory
 def episode_states(policy, task: str, count: int, seed: int) -> torch.Tensor:
     """`count` states spread evenly over one deterministic episode of `task`: (count, obs)."""
     env = make_env(task, seed)
+    flatten = ObservationFlattener(env.observation_spec())
     step = env.reset()
     states = []
     while not step.last():
-        states.append(policy._flatten(step.observation))
+        states.append(flatten(step.observation))
         step = env.step(policy.act(step.observation, deterministic=True))
     picks = np.linspace(0, len(states) - 1, count).round().astype(int)
     return torch.as_tensor(np.stack([states[i] for i in picks]), dtype=torch.float32)
