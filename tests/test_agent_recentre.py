@@ -27,8 +27,10 @@ def shift_of(agent) -> float:
     return bellman_shift(agent, batch(), torch.Generator().manual_seed(7))
 
 
-def test_shift_zeroes_the_mean_bellman_error(agent_class):
-    agent = agent_class(OBS, ACT, SQLConfig(reward_scale=10.0), seed=0)
+@pytest.mark.parametrize("proposal", ["uniform", "policy"])
+def test_shift_zeroes_the_mean_bellman_error(agent_class, proposal):
+    config = SQLConfig(reward_scale=10.0, value_proposal=proposal)
+    agent = agent_class(OBS, ACT, config, seed=0)
     data = batch()
     before = agent.q_values(data["obs"], data["action"])
     shift = shift_of(agent)

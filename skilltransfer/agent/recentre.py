@@ -18,9 +18,11 @@ with r_s the scaled reward and d the continuation flag (0 at true terminations).
 
 from __future__ import annotations
 
+import math
+
 import torch
 
-from skilltransfer.agent.common import schedule, soft_value
+from skilltransfer.agent.common import policy_proposal, sampled_soft_value, schedule
 from skilltransfer.agent.config import SQLConfig
 
 Q_MODULES = ("q", "q_target", "q2", "q2_target")
@@ -29,18 +31,24 @@ Q_MODULES = ("q", "q_target", "q2", "q2_target")
 @torch.no_grad()
 def bellman_shift(agent, batch: dict[str, torch.Tensor], generator: torch.Generator) -> float:
     """The constant c above for `agent`'s current Q on `batch` (online networks; the minimum
-    of both with double Q, as the agent's `q_values`). `generator` draws the K uniform value
-    samples, so the agent's own noise stream is untouched."""
+    of both with double Q, as the agent's `q_values`), with the agent's own soft value
+    estimate (K samples, uniform or from `policy_proposal`). `generator` draws the samples,
+    so the agent's own noise stream is untouched."""
     cfg: SQLConfig = agent.config
     alpha, _ = schedule(cfg, agent.updates)
     obs, next_obs = batch["obs"], batch["next_obs"]
     rows, act_dim, num = obs.shape[0], agent.act_dim, cfg.value_particles
-    uniform = torch.rand(num, act_dim, generator=generator).mul_(2.0).sub_(1.0).to(obs.device)
+    if cfg.value_proposal == "uniform":
+        uniform = torch.rand(num, act_dim, generator=generator).mul_(2.0).sub_(1.0)
+        actions = uniform.to(obs.device).expand(rows, num, act_dim)
+        log_q: torch.Tensor | float = -act_dim * math.log(2.0)
+    else:
+        particles = agent.sample_actions(next_obs, num, generator=generator)  # (B, K, d)
+        actions, log_q = policy_proposal(particles, num, generator)
     # Q(s', a'_k) for every row and value sample, flattened to the (B,) rows q_values takes
-    q_next = agent.q_values(next_obs.repeat_interleave(num, dim=0), uniform.repeat(rows, 1)).view(
-        rows, num
-    )
-    v_next = soft_value(q_next, alpha, act_dim)
+    flat = actions.reshape(rows * num, act_dim)
+    q_next = agent.q_values(next_obs.repeat_interleave(num, dim=0), flat).view(rows, num)
+    v_next = sampled_soft_value(q_next, log_q, alpha)
     continues = batch["discount"]
     target = cfg.reward_scale * batch["reward"] + cfg.gamma * continues * v_next
     error = (target - agent.q_values(obs, batch["action"])).double().mean()
