@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from skilltransfer.agent.common import policy_proposal, sampled_soft_value, soft_value
+from skilltransfer.agent.common import policy_proposal, sampled_soft_value
 from skilltransfer.envs import ObservationFlattener, make_env
 from skilltransfer.errors import UserError
 from skilltransfer.policy import load_policy
@@ -106,17 +106,6 @@ def main(argv: list[str]) -> int:
     with torch.inference_mode():
         noise = torch.zeros(obs.shape[0], agent.act_dim)
         q_pi = agent.q_values(obs, agent.sampler(obs, noise)).abs().mean().item()
-    # a sanity check of the chunked formula against the agent's own soft_value at one K
-    with torch.inference_mode():
-        check_gen = torch.Generator().manual_seed(1)
-        actions = torch.rand(obs.shape[0], 16, agent.act_dim, generator=check_gen) * 2 - 1
-        direct = soft_value(
-            agent.q_values(obs.unsqueeze(1).expand(-1, 16, -1), actions),
-            config.alpha,
-            agent.act_dim,
-        )
-        chunked = soft_values(agent, obs, 16, config.alpha, torch.Generator().manual_seed(1))
-    assert torch.allclose(direct, chunked, rtol=1e-4, atol=1e-3), "chunked V_K disagrees"
 
     factor = config.gamma / (1.0 - config.gamma)
     rows = []

@@ -34,3 +34,21 @@ def test_unknown_checkpoint_is_one_line(workdir, capsys):
     assert value_bias.main(["nothing@v1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "nothing" in err[0]
+
+
+def test_chunked_uniform_estimate_is_the_agents_soft_value(pretrained, monkeypatch):
+    """The script's chunked log-sum-exp (for K up to 65,536) is `soft_value` on the same draws."""
+    import torch
+
+    from skilltransfer.agent.common import soft_value
+    from skilltransfer.policy import load_policy
+
+    agent = load_policy("base@v1").agent
+    obs = torch.randn(3, agent.obs_dim, generator=torch.Generator().manual_seed(0))
+    monkeypatch.setattr(value_bias, "CHUNK", 5)  # 16 samples in chunks of 5, 5, 5, 1
+    chunked = value_bias.soft_values(agent, obs, 16, 0.7, torch.Generator().manual_seed(1))
+    gen = torch.Generator().manual_seed(1)  # the same draws, chunk by chunk
+    actions = torch.cat([torch.rand(3, n, agent.act_dim, generator=gen) for n in (5, 5, 5, 1)], 1)
+    with torch.inference_mode():
+        q = agent.q_values(obs.unsqueeze(1).expand(-1, 16, -1), actions * 2 - 1)
+    torch.testing.assert_close(chunked, soft_value(q, 0.7, agent.act_dim))
