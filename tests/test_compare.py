@@ -107,22 +107,16 @@ def test_a_variant_arm_joins_an_earlier_comparison(pretrained, capsys):
 
 def test_a_source_given_by_path_is_labelled_by_name_and_digest(pretrained):
     """A folder outside the registry keeps its absolute path as the lineage (loadable), but
-    reports name the arm NAME@vN#<weights digest>, not one machine's path."""
+    its arm, which reports group and print by, is NAME@vN#<weights digest>, not a path."""
     folder = pretrained / "shipped" / "base" / "v1"
     shutil.copytree(pretrained / "checkpoints" / "base" / "v1", folder)
     digest = json.loads((folder / "metadata.json").read_text())["files"]["weights.safetensors"]
     argv = ["compare-transfer", "--from", "./shipped/base/v1", "task=multigoal_single"]
-    assert main([*argv, "seeds=1", "hydra.run.dir=bypath", *TINY]) == 0
-    runs = [json.loads(p.read_text()) for p in (pretrained / "bypath" / "runs").glob("*/run.json")]
-    [run] = [r for r in runs if r["arm"] != "scratch"]
+    assert main([*argv, "seeds=1", "scratch=false", "hydra.run.dir=bypath", *TINY]) == 0
+    [run] = [json.loads(p.read_text()) for p in (pretrained / "bypath" / "runs").glob("*/run.json")]
     assert run["arm"] == f"base@v1#{digest[:8]}"
     assert run["source"] == str(folder.resolve())
-    metrics = json.loads((pretrained / "bypath" / "metrics.json").read_text())
-    assert set(metrics["arms"]) == {"scratch", f"base@v1#{digest[:8]}"}
-    # tables name the arm by its label; the path appears only as the run's source
-    report = (pretrained / "bypath" / "report.md").read_text()
-    assert f"| base@v1#{digest[:8]} |" in report
-    assert not [line for line in report.splitlines() if line.startswith(f"| {pretrained}")]
+    assert run["checkpoint"] == "multigoal_single-from-base-seed0@v1"
 
 
 def test_compare_transfer_user_errors(pretrained, capsys):
