@@ -94,3 +94,14 @@ def test_resume_continues_with_the_saved_buffer_or_says_why_it_refills(
     # the resumed runs saved their own buffers, in their own folders; the first ones are intact
     assert saved_steps(tmp_path / "a2") == "300"
     assert saved_steps(tmp_path / "a") == "200"
+
+
+def test_resume_names_its_run_folder_after_the_resumed_task(workdir):
+    """Without task=, a resume's default run folder carries the checkpoint's task, not the
+    default task's name."""
+    tiny = [a for a in ARGS if not a.startswith(("task=", "steps="))]
+    assert main(["pretrain", "task=multigoal_single", "steps=100", *tiny]) == 0
+    assert main(["pretrain", "resume=multigoal_single", "steps=150", *tiny]) == 0
+    folders = sorted(p.name for p in (workdir / "runs").iterdir())
+    assert len(folders) == 2 and all(f.endswith("_pretrain_multigoal_single") for f in folders)
+    assert Registry("checkpoints").resolve("multigoal_single").metadata["env_steps"] == 150

@@ -15,6 +15,7 @@ from __future__ import annotations
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from skilltransfer.config import load_config, save_config, saved_config
+from skilltransfer.envs import catalog
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry
 from skilltransfer.workflows.checks import (
@@ -41,6 +42,13 @@ def run(overrides: list[str]) -> Checkpoint:
     """Compose the pretrain config from `key=value` overrides and train: the CLI's and
     `skilltransfer.pretrain`'s one path."""
     cfg, run_dir = load_config("pretrain", overrides)
+    if cfg.resume and not any(o.split("=", 1)[0].lstrip("+~") == "task" for o in overrides):
+        # Compose again with the resumed run's task, so that the default run folder is
+        # runs/<time>_pretrain_<its task>, not named after the default task.
+        task = Registry(cfg.registry).resolve(cfg.resume).metadata.get("task")
+        if isinstance(task, str) and task in catalog():
+            overrides = [f"task={task}", *overrides]
+            cfg, run_dir = load_config("pretrain", overrides)
     check_run_folder(run_dir)
     init, name, parent = None, cfg.name or cfg.task, None
     if cfg.resume:
