@@ -34,7 +34,8 @@
 # ea36c70): 104 +- 30 at 20k, 222 +- 99 at 50k, 432 +- 163 at 100k (IQM 432 [253, 571]; per
 # seed 472 / 253 / 571 against wave 4's 269 / 248 / 457), final/best 0.95, fresh episodes
 # 426 / 440. Ahead at every seed, intervals still overlapping, 600 not reached: kept opt-in
-# until more seeds separate it. One seed of K = 50 uniform (wave 5): 325 at 100k.
+# until more seeds separate it. K = 50 uniform samples (wave 5, seeds 0-1): 325 and 325 at
+# 100k (wave 4's: 269 / 248).
 agent:
   reward_scale: 100.0
 steps: 100000

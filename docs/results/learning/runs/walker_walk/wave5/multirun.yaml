@@ -100,7 +100,7 @@ hydra:
     - +task_defaults=walker
     - task=walker_walk
     - arm=scratch
-    - seed=0,1,2
+    - seed=1
     - steps=100000
     - jobs=1
     - threads=1
@@ -113,7 +113,7 @@ hydra:
   job:
     name: compare_job
     chdir: false
-    override_dirname: agent.double_q=true__agent.svgd_space=pretanh__agent.tau=0.005__agent.value_particles=50__seed=0,1,2
+    override_dirname: agent.double_q=true__agent.svgd_space=pretanh__agent.tau=0.005__agent.value_particles=50__seed=1
     id: ???
     num: ???
     config_name: compare_job
@@ -160,7 +160,7 @@ hydra:
       hydra/output: default
   verbose: false
 task: walker_walk
-seed: 0
+seed: 1
 steps: 100000
 registry: /work/exp7/runs/learning-registry
 device: cpu
