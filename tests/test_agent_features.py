@@ -93,8 +93,9 @@ def test_policy_proposal_target_of_a_constant_q_is_q_plus_log_volume(agent_class
     """value_proposal=policy: with a constant Q, V is Q + alpha d log 2 up to the estimate's
     noise (the importance weights average to the box's volume), and the losses stay finite
     through updates whatever the particles do."""
-    config = SQLConfig(value_proposal="policy", double_q=True, alpha=0.5, reward_scale=1.0)
-    config.value_particles = 256
+    config = SQLConfig(
+        value_proposal="policy", value_particles=256, double_q=True, alpha=0.5, reward_scale=1.0
+    )
     agent = agent_class(3, 2, config, seed=0)
     constant(agent.q_target, 3.0)
     constant(agent.q2_target, 3.0)

@@ -78,8 +78,8 @@ def arm_label(checkpoint: Checkpoint, reference: str) -> str:
     """
     if reference == checkpoint.ref:
         return reference
-    digest = str(checkpoint.metadata.get("files", {}).get(WEIGHTS_FILE, ""))[:8]
-    return f"{checkpoint.ref}#{digest}" if digest else checkpoint.ref
+    # the digest is there: `prepare` loaded the checkpoint, which verifies every listed hash
+    return f"{checkpoint.ref}#{checkpoint.metadata['files'][WEIGHTS_FILE][:8]}"
 
 
 class _PrefixedLines(io.TextIOBase):
