@@ -105,6 +105,22 @@ def test_a_variant_arm_joins_an_earlier_comparison(pretrained, capsys):
     assert set(metrics["arms"]) == {"scratch", "base@v1", "base@v1+q_recentre"}
 
 
+def test_the_scratch_arm_runs_alone_before_the_skill_exists(pretrained, capsys):
+    """Without --from only the scratch seeds run (no report yet); a later scratch=false run of
+    the transferred arm joins them with --runs."""
+    common = ["compare-transfer", "task=multigoal_single", "seeds=1", *TINY]
+    assert main([*common, "hydra.run.dir=early"]) == 0
+    assert "no transferred arm (no --from), so no report" in capsys.readouterr().out
+    early = pretrained / "early"
+    [run] = [json.loads(p.read_text()) for p in (early / "runs").glob("*/run.json")]
+    assert run["arm"] == "scratch" and not (early / "metrics.json").exists()
+    assert main([*common, "--from", "base", "scratch=false", "hydra.run.dir=late"]) == 0
+    both = ["compare-transfer", "--runs", str(early / "runs"), str(pretrained / "late" / "runs")]
+    assert main([*both, "out=combined"]) == 0
+    metrics = json.loads((pretrained / "combined" / "metrics.json").read_text())
+    assert set(metrics["arms"]) == {"scratch", "base@v1"}
+
+
 def test_a_source_given_by_path_is_labelled_by_name_and_digest(pretrained):
     """A folder outside the registry keeps its absolute path as the lineage (loadable), but
     its arm, which reports group and print by, is NAME@vN#<weights digest>, not a path."""
@@ -120,8 +136,8 @@ def test_a_source_given_by_path_is_labelled_by_name_and_digest(pretrained):
 
 
 def test_compare_transfer_user_errors(pretrained, capsys):
-    assert main(["compare-transfer", "task=multigoal"]) == 2
-    assert "at least one --from" in capsys.readouterr().err
+    assert main(["compare-transfer", "task=multigoal", "scratch=false"]) == 2
+    assert "scratch=false needs at least one --from" in capsys.readouterr().err
     assert main(["compare-transfer", "--from", "base", "task=cheetah_run"]) == 2
     assert "does not match" in capsys.readouterr().err
     assert main(["compare-transfer", "--runs", str(pretrained / "nowhere")]) == 2

@@ -5,7 +5,8 @@ config (budget, evaluation schedule, temperature, reward scale, network sizes). 
 arm is named after its source plus the transfer options that differ from plain transfer=all
 (`cheetah-any@v1+q_recentre`; a folder given by path is `NAME@vN#<weights digest>`). To measure
 such a variant against an earlier comparison without rerunning its scratch seeds, run it with
-`scratch=false` and combine both with `--runs`. The runs go
+`scratch=false` and combine both with `--runs`; without any --from, only the scratch arm runs
+(to start it while the skill to transfer still trains), again combined later. The runs go
 through Hydra's launcher as one sweep: joblib on this machine by default (jobs and torch threads
 chosen so the cores are not oversubscribed), or SLURM with `hydra/launcher=slurm`. The report
 (metrics with bootstrap CIs, curves, markdown and HTML) is written into the run folder.
@@ -121,10 +122,13 @@ def main(argv: list[str]) -> int:
     if "--runs" in argv:
         return rebuild(argv)
     refs, overrides = split_from(argv)
-    if not refs:
-        raise UserError("compare-transfer needs at least one --from REF (or --runs DIR ...)")
     cfg, run_dir = load_config("compare-transfer", overrides)
     check_run_folder(run_dir)
+    if not refs and not cfg.scratch:
+        raise UserError(
+            "compare-transfer with scratch=false needs at least one --from REF "
+            "(or --runs DIR ... to rebuild a report)"
+        )
     if cfg.seeds < 1:
         raise UserError(f"seeds={cfg.seeds}: need at least one seed per arm")
     # Check every source against the task before anything trains; record exact versions.
@@ -153,11 +157,12 @@ def main(argv: list[str]) -> int:
     if failed:
         raise UserError(f"{len(failed)} of {len(results)} runs failed: {failed[0]._return_value}")
 
-    if not cfg.scratch:
+    if not cfg.scratch or not sources:
+        missing = "no scratch arm (scratch=false)" if sources else "no transferred arm (no --from)"
         print(
-            f"runs in {run_dir / 'runs'}; no scratch arm (scratch=false), so no report: add "
+            f"runs in {run_dir / 'runs'}; {missing}, so no report: add "
             f"them to a comparison with: skilltransfer compare-transfer --runs "
-            f"<earlier comparison>/runs {run_dir / 'runs'}"
+            f"<other comparison>/runs {run_dir / 'runs'}"
         )
         return 0
     command = shlex.join(["skilltransfer", "compare-transfer", *argv])
