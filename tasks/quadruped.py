@@ -2,9 +2,9 @@
 
 The quadruped stands in for the Ant of Haarnoja et al. (2017), section 5.3: pretrain on
 "run in any direction", fine-tune on goals that walls hide from the straight path. Every member
-uses the suite's quadruped model and Physics, the suite's start state (a uniformly random
-orientation at the origin, dropped from the lowest height without contacts) and the suite's
-observations plus two world-frame ones a goal task needs:
+uses the suite's quadruped model and Physics, an upright start with a uniformly random heading
+at the origin (dropped from the lowest height without contacts) and the suite's observations
+plus two world-frame ones a goal task needs:
 
     egocentric_state 44, torso_velocity 3, torso_upright 1, imu 6, force_torque 24  (the suite's)
     position 2   the torso's world x-y position (m)
@@ -13,6 +13,12 @@ observations plus two world-frame ones a goal task needs:
 
 so the family's specs differ from the suite's quadruped tasks (which form their own families).
 Episodes last 20 s at a 0.02 s control timestep: 1000 steps.
+
+The start is upright, as the paper's Ant, not the suite's uniformly random orientation: with
+that, most episodes start tilted or upside down, and a 500k-step pretraining never learned to
+right itself: it stood (460 and 527) in two episodes of a 10-episode evaluation and lay (11-34)
+in the other eight, so a transfer comparison would measure the start lottery rather
+than the skill (docs/results.md).
 
 Goal layouts, in the plan (x, y) with the start at the origin; every wall is a box 1 m high and
 0.2 m thick, at least 3.5 m from the start, well beyond the quadruped's ~1 m reach there (see
@@ -105,10 +111,18 @@ def upright(physics: Physics) -> float:
 
 
 class _QuadrupedTask(quadruped.Move):
-    """The suite's `Move` start state, with the family's observations."""
+    """The suite's `Move` task with an upright start and the family's observations."""
 
     def __init__(self, random: int | None = None) -> None:
         super().__init__(desired_speed=RUN_SPEED, random=random)
+
+    def initialize_episode(self, physics: Physics) -> None:
+        """Upright at the origin, heading uniform in [-pi, pi), just above the floor."""
+        yaw = self.random.uniform(-np.pi, np.pi)
+        orientation = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])  # about z
+        quadruped._find_non_contacting_height(physics, orientation)
+        # Skip `Move.initialize_episode`, which would draw a random orientation instead.
+        super(quadruped.Move, self).initialize_episode(physics)
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         obs = collections.OrderedDict()

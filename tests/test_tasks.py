@@ -123,6 +123,19 @@ def test_quadruped_upright_term_scales_the_reward():
     assert _reward(env) == pytest.approx(0.0, abs=1e-9)
 
 
+@pytest.mark.parametrize("task", ["quadruped_run_any", "quadruped_goal_wall"])
+def test_quadruped_starts_upright_at_a_random_heading(task):
+    env = make_env(task, seed=3)
+    headings = []
+    for _ in range(6):
+        obs = env.reset().observation
+        assert obs["torso_upright"] > 0.999  # the suite's start would be tilted or upside down
+        assert np.allclose(obs["position"], 0.0, atol=1e-6)
+        assert env.physics.data.ncon == 0  # dropped from just above the floor
+        headings.append(np.arctan2(obs["heading"][1], obs["heading"][0]))
+    assert np.ptp(headings) > 1.0  # the heading varies from episode to episode
+
+
 def test_quadruped_observes_world_position_and_heading():
     env = make_env("quadruped_goal_wall")
     _set_quadruped(env, xy=(1.5, -2.0), yaw=np.pi / 3)
