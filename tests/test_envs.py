@@ -164,19 +164,25 @@ def test_random_action_rollouts_stay_finite(name):
 
 
 @pytest.mark.parametrize(
-    "custom, suite_task",
+    "custom, suite_task, same_start",
     [
-        ("cheetah_run_any", "cheetah_run"),
-        ("walker_run_backward", "walker_run"),
-        ("swimmer_swim_any", "swimmer_swimmer6"),
-        ("quadruped_run_any", "quadruped_run"),
+        ("cheetah_run_any", "cheetah_run", True),
+        ("walker_run_backward", "walker_run", True),
+        ("swimmer_swim_any", "swimmer_swimmer6", True),
+        ("quadruped_run_any", "quadruped_run", False),  # ours starts upright (tasks/quadruped.py)
     ],
 )
-def test_custom_tasks_step_their_suite_domain_unchanged(custom, suite_task):
-    """Same seed, same actions: the same observations as the suite task (the shared part)."""
+def test_custom_tasks_step_their_suite_domain_unchanged(custom, suite_task, same_start):
+    """Same seed (or start state), same actions: the suite task's observations (shared part)."""
     mine, theirs = make_env(custom, seed=5), make_env(suite_task, seed=5)
     rng = np.random.default_rng(1)
-    steps = [(mine.reset(), theirs.reset())]
+    first = (mine.reset(), theirs.reset())
+    if not same_start:  # put the suite's quadruped where ours starts; compare from a step on
+        with theirs.physics.reset_context():
+            theirs.physics.set_state(mine.physics.get_state())
+        zero = np.zeros(mine.action_spec().shape)
+        first = (mine.step(zero), theirs.step(zero))
+    steps = [first]
     for _ in range(50):
         action = rng.uniform(-1, 1, mine.action_spec().shape)
         steps.append((mine.step(action), theirs.step(action)))
