@@ -15,6 +15,7 @@ AGENT = ["agent.double_q=true", "agent.svgd_space=pretanh", "agent.tau=0.005"]
 SKILLS = {
     "cheetah-run-any": ("cheetah_run_any", "cheetah_run_backward"),
     "walker-run-any": ("walker_run_any", "walker_run_backward"),
+    "quadruped-run-any": ("quadruped_run_any", "quadruped_goal_wall"),
 }
 
 
