@@ -36,6 +36,10 @@
 # 426 / 440. Ahead at every seed, intervals still overlapping, 600 not reached: kept opt-in
 # until more seeds separate it. K = 50 uniform samples (wave 5, seeds 0-1): 325 and 325 at
 # 100k (wave 4's: 269 / 248).
+# Wave 7, wave 6 plus the paper's learning rates (agent.q_lr=0.001 agent.sampler_lr=0.0001;
+# code 3cd988d, seeds 0-2): 110 +- 57 at 20k, 278 +- 53 at 50k, 474 +- 122 at 100k (IQM 474
+# [354, 597]; per seed 597 / 354 / 472), final/best 1.00, fresh episodes 483 / 475: ahead of
+# wave 6 on average, intervals overlapping, 600 not reached; opt-in like wave 6.
 agent:
   reward_scale: 100.0
 steps: 100000
