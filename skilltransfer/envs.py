@@ -117,6 +117,12 @@ def _custom_tasks() -> list[TaskInfo]:
             _custom(quadruped.run_any),
         ),
         TaskInfo(
+            "quadruped_walk_any",
+            "quadruped",
+            "broad: walk in any direction, r = upright * (1 + min(|v_xy|/0.5, 1)) / 2",
+            _custom(quadruped.walk_any),
+        ),
+        TaskInfo(
             "quadruped_goal_wall",
             "quadruped",
             "target: reach (7, 0) behind a wall, r = upright * Gaussian(distance)",

@@ -1,4 +1,4 @@
-"""Quadruped family: run in any direction (broad) and reach a goal behind walls (targets).
+"""Quadruped family: run or walk in any direction (broad), reach a goal behind walls (targets).
 
 The quadruped stands in for the Ant of Haarnoja et al. (2017), section 5.3: pretrain on
 "run in any direction", fine-tune on goals that walls hide from the straight path. Every member
@@ -48,6 +48,7 @@ from tasks.rewards import speed_ramp
 TIME_LIMIT = 20.0  # seconds, as the suite's quadruped
 CONTROL_TIMESTEP = 0.02  # seconds, as the suite's quadruped
 RUN_SPEED = 5.0  # m/s at which the speed term saturates, as the suite's quadruped_run
+WALK_SPEED = 0.5  # m/s, as the suite's quadruped_walk
 WALL_HEIGHT = 1.0  # m; the torso rides ~0.6 m high, so it cannot step over a wall
 GOAL_VALUE_AT_START = 0.1  # the goal term at the start; sets each layout's Gaussian width
 
@@ -136,21 +137,25 @@ class _QuadrupedTask(quadruped.Move):
         return obs
 
 
-class RunAny(_QuadrupedTask):
-    """Run in any horizontal direction; the reward depends on the speed only.
+class MoveAny(_QuadrupedTask):
+    """Move in any horizontal direction; the reward depends on the speed only.
 
-    r = upright * (1 + min(||v_xy|| / 5, 1)) / 2, v_xy the torso's horizontal velocity in the
-    world frame (m/s), upright = (1 + torso_zz) / 2: the suite's quadruped_run shape (its move
-    term is 1/2 at rest, 1 at 5 m/s), with the speed in any direction instead of forward.
-    The floor matters: without it (r = upright * min(||v_xy|| / 5, 1)) a quadruped that has
-    not learned to move earns nearly nothing for being upright, and pretrainings of 113k and
-    70k steps learned nothing (docs/results.md). Episode 20 s, control timestep 0.02 s
-    (1000 steps).
+    r = upright * (1 + min(||v_xy|| / s, 1)) / 2, v_xy the torso's horizontal velocity in the
+    world frame (m/s), upright = (1 + torso_zz) / 2: the suite's quadruped_walk (s = 0.5 m/s)
+    and quadruped_run (s = 5 m/s) shape (its move term is 1/2 at rest, 1 at s), with the speed
+    in any direction instead of forward. The floor matters: without it
+    (r = upright * min(||v_xy|| / 5, 1)) a quadruped that has not learned to move earns nearly
+    nothing for being upright, and pretrainings of 113k and 70k steps learned nothing
+    (docs/results.md). Episode 20 s, control timestep 0.02 s (1000 steps).
     """
+
+    def __init__(self, full_speed: float, random: int | None = None) -> None:
+        self.full_speed = full_speed
+        super().__init__(random=random)
 
     def get_reward(self, physics: Physics) -> float:
         speed = float(np.linalg.norm(physics.world_velocity()[:2]))
-        return upright(physics) * (1 + speed_ramp(speed, RUN_SPEED)) / 2
+        return upright(physics) * (1 + speed_ramp(speed, self.full_speed)) / 2
 
 
 class Goal(_QuadrupedTask):
@@ -231,7 +236,21 @@ def _environment(xml: bytes, task: _QuadrupedTask) -> control.Environment:
 
 def run_any(seed: int | None = None) -> control.Environment:
     """`quadruped_run_any`, on the suite's run floor (100 m), seeded with `random=seed`."""
-    return _environment(make_model(floor_size=TIME_LIMIT * RUN_SPEED), RunAny(random=seed))
+    return _environment(
+        make_model(floor_size=TIME_LIMIT * RUN_SPEED), MoveAny(RUN_SPEED, random=seed)
+    )
+
+
+def walk_any(seed: int | None = None) -> control.Environment:
+    """`quadruped_walk_any`: `run_any` saturating at the suite's walking speed, 0.5 m/s.
+
+    The speed term rises ten times as steeply as run_any's: walking at 0.5 m/s doubles the
+    standing reward, where run_any pays 10 % more for it. The upright-start run_any skill stood
+    and never found a gait in 350k steps (docs/results.md).
+    """
+    return _environment(
+        make_model(floor_size=TIME_LIMIT * RUN_SPEED), MoveAny(WALK_SPEED, random=seed)
+    )
 
 
 def goal(layout: str, seed: int | None = None) -> control.Environment:
