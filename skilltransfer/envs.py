@@ -274,6 +274,12 @@ class ObservationFlattener:
         parts = [np.asarray(observation[k], dtype=np.float32).reshape(-1) for k in self.keys]
         return np.concatenate(parts) if parts else np.zeros(0, np.float32)
 
+    def field(self, flat: np.ndarray, key: str) -> np.ndarray:
+        """The part of a flat vector (or of a stack of them, last axis) that holds `key`."""
+        start = sum(self.sizes[: self.keys.index(key)])
+        size = self.sizes[self.keys.index(key)]
+        return np.asarray(flat)[..., start : start + size]
+
     def describe(self) -> list[dict]:
         """The order and shapes, for checkpoints and rollout metadata."""
         return [{"name": k, "shape": list(s)} for k, s in zip(self.keys, self.shapes, strict=True)]

@@ -2,7 +2,9 @@
 
 Runs the checkpoint's policy (on its own task unless `task=` names another of its family), logs
 every episode to MCAP under `rollouts/`, and writes `summary.json` and `run.json`; on multigoal
-tasks also the paper's figure (`trajectories.png`) and which goal each episode reached. stdout
+tasks also the paper's figure (`trajectories.png`) and which goal each episode reached; on tasks
+that observe the torso's world `position` (the quadruped family) where each episode ended, how
+far it got from its start and, on goal tasks, how close it came to the goal. stdout
 is a short text summary, or with `--json` the summary as one JSON object and nothing else.
 """
 
@@ -103,6 +105,8 @@ def main(argv: list[str]) -> int:
             summary["figure"] = _trajectories_figure(
                 env, results, summary, run_dir, cfg.deterministic
             )
+    if "position" in flatten.keys:
+        summary.update(_path_summary(env, flatten, results))
     write_json(run_dir / "summary.json", summary)
     write_json(run_dir / "run.json", {**run_info, "summary": summary})
     if as_json:
@@ -116,6 +120,14 @@ def main(argv: list[str]) -> int:
     if "goal_counts" in summary:
         counts = ", ".join(f"{goal} {n}" for goal, n in summary["goal_counts"].items())
         print(f"episodes ending at each paying goal: {counts}")
+    if "displacement_mean" in summary:
+        line = f"torso {summary['displacement_mean']:.3g} m from its start at the end (mean)"
+        if "goal_distance_final_mean" in summary:
+            line += (
+                f"; {summary['goal_distance_final_mean']:.3g} m from the goal at the end, "
+                f"{summary['goal_distance_min_mean']:.3g} m at the closest (means)"
+            )
+        print(line)
     if "figure" in summary:
         print(f"figure: {summary['figure']}")
     print(f"rollouts, summary.json and run.json in {run_dir}")
@@ -129,6 +141,28 @@ def _multigoal_summary(env, results) -> dict:
     counts = Counter(reached)
     by_goal = {str(tuple(g)): counts.get(i, 0) for i, g in enumerate(task.paying_goals.tolist())}
     return {"goal_counts": by_goal, "at_goal": sum(v for v in by_goal.values())}
+
+
+def _path_summary(env, flatten: ObservationFlattener, results) -> dict:
+    """Where the torso went (world x-y, m): each episode's end and distance from its start and,
+    on a goal task (`task.layout`), its distance to the goal at the end and at the closest."""
+    paths = [flatten.field(np.stack(r.observations), "position").astype(float) for r in results]
+    finals = [path[-1] for path in paths]
+    summary: dict = {
+        "final_positions": [end.round(3).tolist() for end in finals],
+        "displacements": [float(np.linalg.norm(p[-1] - p[0])) for p in paths],
+    }
+    summary["displacement_mean"] = float(np.mean(summary["displacements"]))
+    task = getattr(env, "task", None)
+    goal = getattr(task, "layout", None)
+    if goal is not None:
+        to_goal = [np.linalg.norm(path - np.asarray(goal.goal), axis=1) for path in paths]
+        summary["goal"] = list(goal.goal)
+        summary["goal_distances_final"] = [float(d[-1]) for d in to_goal]
+        summary["goal_distances_min"] = [float(d.min()) for d in to_goal]
+        summary["goal_distance_final_mean"] = float(np.mean(summary["goal_distances_final"]))
+        summary["goal_distance_min_mean"] = float(np.mean(summary["goal_distances_min"]))
+    return summary
 
 
 def _trajectories_figure(env, results, summary: dict, run_dir, deterministic: bool) -> str:
