@@ -117,10 +117,10 @@ def _custom_tasks() -> list[TaskInfo]:
             _custom(quadruped.run_any),
         ),
         TaskInfo(
-            "quadruped_walk_any",
+            "quadruped_walk_away",
             "quadruped",
-            "broad: walk in any direction, r = upright * (1 + min(|v_xy|/0.5, 1)) / 2",
-            _custom(quadruped.walk_any),
+            "broad: walk away from the start, r = upright * (1 + clip(v_away/0.5, -1, 1)) / 2",
+            _custom(quadruped.walk_away),
         ),
         TaskInfo(
             "quadruped_goal_wall",

@@ -1,4 +1,4 @@
-"""Quadruped family: run or walk in any direction (broad), reach a goal behind walls (targets).
+"""Quadruped family: run, or walk away, in any direction (broad); reach a goal behind walls.
 
 The quadruped stands in for the Ant of Haarnoja et al. (2017), section 5.3: pretrain on
 "run in any direction", fine-tune on goals that walls hide from the straight path. Every member
@@ -137,25 +137,53 @@ class _QuadrupedTask(quadruped.Move):
         return obs
 
 
-class MoveAny(_QuadrupedTask):
-    """Move in any horizontal direction; the reward depends on the speed only.
+class RunAny(_QuadrupedTask):
+    """Run in any horizontal direction; the reward depends on the speed only.
 
-    r = upright * (1 + min(||v_xy|| / s, 1)) / 2, v_xy the torso's horizontal velocity in the
-    world frame (m/s), upright = (1 + torso_zz) / 2: the suite's quadruped_walk (s = 0.5 m/s)
-    and quadruped_run (s = 5 m/s) shape (its move term is 1/2 at rest, 1 at s), with the speed
-    in any direction instead of forward. The floor matters: without it
-    (r = upright * min(||v_xy|| / 5, 1)) a quadruped that has not learned to move earns nearly
-    nothing for being upright, and pretrainings of 113k and 70k steps learned nothing
-    (docs/results.md). Episode 20 s, control timestep 0.02 s (1000 steps).
+    r = upright * (1 + min(||v_xy|| / 5, 1)) / 2, v_xy the torso's horizontal velocity in the
+    world frame (m/s), upright = (1 + torso_zz) / 2: the suite's quadruped_run shape (its move
+    term is 1/2 at rest, 1 at 5 m/s), with the speed in any direction instead of forward.
+    The floor matters: without it (r = upright * min(||v_xy|| / 5, 1)) a quadruped that has
+    not learned to move earns nearly nothing for being upright, and pretrainings of 113k and
+    70k steps learned nothing (docs/results.md). Episode 20 s, control timestep 0.02 s
+    (1000 steps).
     """
-
-    def __init__(self, full_speed: float, random: int | None = None) -> None:
-        self.full_speed = full_speed
-        super().__init__(random=random)
 
     def get_reward(self, physics: Physics) -> float:
         speed = float(np.linalg.norm(physics.world_velocity()[:2]))
-        return upright(physics) * (1 + speed_ramp(speed, self.full_speed)) / 2
+        return upright(physics) * (1 + speed_ramp(speed, RUN_SPEED)) / 2
+
+
+class WalkAway(_QuadrupedTask):
+    """Walk away from the start in any direction; rocking in place earns no more than standing.
+
+    r = upright * (1 + clip(v_away / 0.5, -1, 1)) / 2, v_away = v_xy . p / ||p||: the torso's
+    horizontal world velocity (m/s) along the direction from the start (the origin) to the
+    torso's position p (along v_xy itself while p = 0). The move term is 0 walking back at
+    0.5 m/s, 1/2 at rest, 1 walking away at 0.5 m/s or faster (the suite's quadruped_walk
+    speed). Below that speed each step's gain over standing is proportional to the distance it
+    adds, so what pays is getting away. A reward on the speed alone, ||v_xy|| as in run_any
+    with 0.5 m/s in place of 5, is earned by rocking on the spot: a 150k-step pretraining on it
+    scored 780 and ended 1.1 m from the start after 20 s (docs/results.md). Episode 20 s,
+    control timestep 0.02 s (1000 steps).
+    """
+
+    def get_reward(self, physics: Physics) -> float:
+        velocity, position = physics.world_velocity()[:2], physics.torso_xy()
+        distance = float(np.linalg.norm(position))
+        away = (
+            position / distance
+            if distance > 1e-6
+            else velocity / (np.linalg.norm(velocity) + 1e-12)
+        )
+        move = rewards.tolerance(
+            float(velocity @ away),
+            bounds=(WALK_SPEED, float("inf")),
+            margin=2 * WALK_SPEED,
+            value_at_margin=0,
+            sigmoid="linear",
+        )
+        return upright(physics) * move
 
 
 class Goal(_QuadrupedTask):
@@ -236,21 +264,12 @@ def _environment(xml: bytes, task: _QuadrupedTask) -> control.Environment:
 
 def run_any(seed: int | None = None) -> control.Environment:
     """`quadruped_run_any`, on the suite's run floor (100 m), seeded with `random=seed`."""
-    return _environment(
-        make_model(floor_size=TIME_LIMIT * RUN_SPEED), MoveAny(RUN_SPEED, random=seed)
-    )
+    return _environment(make_model(floor_size=TIME_LIMIT * RUN_SPEED), RunAny(random=seed))
 
 
-def walk_any(seed: int | None = None) -> control.Environment:
-    """`quadruped_walk_any`: `run_any` saturating at the suite's walking speed, 0.5 m/s.
-
-    The speed term rises ten times as steeply as run_any's: walking at 0.5 m/s doubles the
-    standing reward, where run_any pays 10 % more for it. The upright-start run_any skill stood
-    and never found a gait in 350k steps (docs/results.md).
-    """
-    return _environment(
-        make_model(floor_size=TIME_LIMIT * RUN_SPEED), MoveAny(WALK_SPEED, random=seed)
-    )
+def walk_away(seed: int | None = None) -> control.Environment:
+    """`quadruped_walk_away`, on the run floor too (100 m), seeded with `random=seed`."""
+    return _environment(make_model(floor_size=TIME_LIMIT * RUN_SPEED), WalkAway(random=seed))
 
 
 def goal(layout: str, seed: int | None = None) -> control.Environment:

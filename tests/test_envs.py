@@ -20,7 +20,7 @@ CUSTOM = {
     "walker": ["walker_run_any", "walker_run_backward"],
     "quadruped": [
         "quadruped_run_any",
-        "quadruped_walk_any",
+        "quadruped_walk_away",
         "quadruped_goal_wall",
         "quadruped_goal_hallway",
         "quadruped_goal_umaze",

@@ -14,7 +14,7 @@ from skilltransfer.config import load_config
         ("walker_walk", 100.0),
         ("quadruped_goal_wall", 300.0),
         ("quadruped_run_any", 300.0),
-        ("quadruped_walk_any", 300.0),
+        ("quadruped_walk_away", 300.0),
         ("quadruped_walk", 300.0),  # family quadruped_move layers the quadruped file
         ("multigoal", 0.1),
         ("swimmer_swimmer6", 30.0),  # no file for swimmer: the agent's own default

@@ -98,12 +98,9 @@ def test_walker_reward_is_the_standing_term_times_walker_runs_speed_shape():
 # Quadruped ------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(
-    "task, full_speed", [("quadruped_run_any", 5.0), ("quadruped_walk_any", 0.5)]
-)
-def test_quadruped_move_any_is_direction_invariant(task, full_speed):
-    env = make_env(task)
-    speed = 0.3 * full_speed
+def test_quadruped_run_any_is_direction_invariant():
+    env = make_env("quadruped_run_any")
+    speed = 3.0
     rewards = []
     for yaw in np.linspace(0, 2 * np.pi, 5, endpoint=False):
         for direction in np.linspace(0, 2 * np.pi, 7, endpoint=False):
@@ -111,12 +108,34 @@ def test_quadruped_move_any_is_direction_invariant(task, full_speed):
             _set_quadruped(env, yaw=yaw, velocity=velocity)
             np.testing.assert_allclose(env.physics.world_velocity()[:2], velocity, atol=1e-9)
             rewards.append(_reward(env))
-    # Upright (upright term 1), so the reward is the suite's move shape: (1 + 0.3) / 2.
-    np.testing.assert_allclose(rewards, (1 + 0.3) / 2, atol=1e-6)
+    # Upright (upright term 1), so the reward is the suite's run shape: (1 + 3 / 5) / 2.
+    np.testing.assert_allclose(rewards, (1 + speed / 5.0) / 2, atol=1e-6)
     _set_quadruped(env, velocity=(0.0, 0.0))
     assert _reward(env) == pytest.approx(0.5, abs=1e-6)  # the floor for standing upright
-    _set_quadruped(env, velocity=(0.0, 2 * full_speed))
-    assert _reward(env) == pytest.approx(1.0, abs=1e-6)  # saturated beyond full speed
+
+
+def test_quadruped_walk_away_pays_the_speed_away_from_the_start():
+    env = make_env("quadruped_walk_away")
+    for angle in np.linspace(0, 2 * np.pi, 5, endpoint=False):
+        out = np.array([np.cos(angle), np.sin(angle)])
+        side = np.array([-out[1], out[0]])
+        # At 3 m from the start in direction `out`, heading anywhere.
+        cases = [
+            (0.2 * out, 0.7),  # away at 0.2 m/s: (1 + 0.2 / 0.5) / 2
+            (-0.2 * out, 0.3),  # back toward the start
+            (0.3 * side, 0.5),  # across: no distance gained, the standing reward
+            (0.3 * side + 0.1 * out, 0.6),
+            (2.0 * out, 1.0),  # saturated beyond 0.5 m/s
+            (-2.0 * out, 0.0),
+        ]
+        for velocity, expected in cases:
+            _set_quadruped(env, xy=3 * out, yaw=angle + 1.0, velocity=velocity)
+            assert _reward(env) == pytest.approx(expected, abs=1e-6), (angle, velocity)
+    # At the start itself any direction is away.
+    _set_quadruped(env, velocity=(0.0, -0.25))
+    assert _reward(env) == pytest.approx(0.75, abs=1e-6)
+    _set_quadruped(env, velocity=(0.0, 0.0))
+    assert _reward(env) == pytest.approx(0.5, abs=1e-6)
 
 
 def test_quadruped_upright_term_scales_the_reward():
@@ -128,7 +147,9 @@ def test_quadruped_upright_term_scales_the_reward():
     assert _reward(env) == pytest.approx(0.0, abs=1e-9)
 
 
-@pytest.mark.parametrize("task", ["quadruped_run_any", "quadruped_walk_any", "quadruped_goal_wall"])
+@pytest.mark.parametrize(
+    "task", ["quadruped_run_any", "quadruped_walk_away", "quadruped_goal_wall"]
+)
 def test_quadruped_starts_upright_at_a_random_heading(task):
     env = make_env(task, seed=3)
     headings = []
