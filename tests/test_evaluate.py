@@ -36,6 +36,8 @@ def test_path_summary_measures_displacement_and_goal_distances():
     assert summary["goal"] == [7.0, 0.0]
     assert summary["final_positions"] == [[4.0, 3.0], [0.0, 0.0]]
     np.testing.assert_allclose(summary["displacements"], [5.0, 0.0], atol=1e-6)
+    path = np.hypot(2, 2) + np.hypot(3, 1) + 1.0
+    np.testing.assert_allclose(summary["path_lengths"], [path, 0.0], atol=1e-6)
     np.testing.assert_allclose(summary["goal_distances_final"], [np.hypot(3, 3), 7.0], atol=1e-6)
     np.testing.assert_allclose(summary["goal_distances_min"], [np.hypot(2, 3), 7.0], atol=1e-6)
     assert summary["goal_distance_min_mean"] == pytest.approx((np.hypot(2, 3) + 7.0) / 2)

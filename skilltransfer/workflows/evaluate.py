@@ -121,7 +121,10 @@ def main(argv: list[str]) -> int:
         counts = ", ".join(f"{goal} {n}" for goal, n in summary["goal_counts"].items())
         print(f"episodes ending at each paying goal: {counts}")
     if "displacement_mean" in summary:
-        line = f"torso {summary['displacement_mean']:.3g} m from its start at the end (mean)"
+        line = (
+            f"torso {summary['displacement_mean']:.3g} m from its start at the end, along a path "
+            f"of {summary['path_length_mean']:.3g} m (means)"
+        )
         if "goal_distance_final_mean" in summary:
             line += (
                 f"; {summary['goal_distance_final_mean']:.3g} m from the goal at the end, "
@@ -144,15 +147,19 @@ def _multigoal_summary(env, results) -> dict:
 
 
 def _path_summary(env, flatten: ObservationFlattener, results) -> dict:
-    """Where the torso went (world x-y, m): each episode's end and distance from its start and,
-    on a goal task (`task.layout`), its distance to the goal at the end and at the closest."""
+    """Where the torso went (world x-y, m): each episode's end, distance from its start and path
+    length and, on a goal task (`task.layout`), its distance to the goal at the end and at the
+    closest."""
     paths = [flatten.field(np.stack(r.observations), "position").astype(float) for r in results]
     finals = [path[-1] for path in paths]
     summary: dict = {
         "final_positions": [end.round(3).tolist() for end in finals],
         "displacements": [float(np.linalg.norm(p[-1] - p[0])) for p in paths],
+        # Far longer than the displacement: rocking or circling, not travelling.
+        "path_lengths": [float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) for p in paths],
     }
     summary["displacement_mean"] = float(np.mean(summary["displacements"]))
+    summary["path_length_mean"] = float(np.mean(summary["path_lengths"]))
     task = getattr(env, "task", None)
     goal = getattr(task, "layout", None)
     if goal is not None:
