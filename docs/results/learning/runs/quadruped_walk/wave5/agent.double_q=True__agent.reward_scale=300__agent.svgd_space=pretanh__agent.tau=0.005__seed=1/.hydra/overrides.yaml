@@ -1,0 +1,13 @@
+- +task_defaults=quadruped_move
+- task=quadruped_walk
+- arm=scratch
+- seed=1
+- steps=100000
+- jobs=1
+- threads=1
+- rollouts.eval=False
+- registry=/work/exp12/runs/learning-registry
+- agent.double_q=True
+- agent.svgd_space=pretanh
+- agent.tau=0.005
+- agent.reward_scale=300
