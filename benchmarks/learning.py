@@ -262,7 +262,9 @@ def figure(task: str, variants: dict[str, list[dict]], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 2, figsize=(12, 8.5))
+    # Variant labels are long: one legend for the four panels, below them, sized to fit.
+    legend_inches = 0.22 * (len(variants) + 1) + 0.2
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8.5 + legend_inches))
     by_step, by_wall, q_ax, spread_ax = axes.ravel()
     anchors = read_anchors(task)
     if anchors:
@@ -297,7 +299,6 @@ def figure(task: str, variants: dict[str, list[dict]], path: Path) -> None:
             spread_ax.plot(steps, np.nanmean(spread, axis=0), color=line.get_color())
             spread_ax.plot(steps, np.nanmean(saturation, axis=0), color=line.get_color(), ls=":")
     by_step.set(xlabel="environment steps", ylabel="evaluation return", title=f"{task}")
-    by_step.legend(fontsize=8)
     by_wall.set(
         xlabel="wall-clock minutes (1 torch thread, 2 runs sharing 2 cores)",
         ylabel="evaluation return",
@@ -308,14 +309,16 @@ def figure(task: str, variants: dict[str, list[dict]], path: Path) -> None:
         ylabel="reward units",
         title="Q(s,a)/reward_scale (solid) vs discounted return collected (dotted)",
     )
-    q_ax.legend(fontsize=8)
     spread_ax.set(
         xlabel="environment steps",
         title="sampler: particle std (solid), fraction of |a|>0.99 (dotted)",
     )
     for ax in axes.ravel():
         ax.grid(alpha=0.3)
-    fig.tight_layout()
+        ax.title.set_fontsize(10)
+    handles, labels = by_step.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower left", fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, legend_inches / fig.get_figheight(), 1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
