@@ -7,9 +7,11 @@
 # rewards are at most 1 per step, and at scale 30 the quadruped's Q barely separates actions
 # (walker's table in walker.yaml: spread 0.44 per dimension at 30, 0.16 at 300). Measured at
 # 300 only, no controlled comparison of scales on the quadruped (2 cores; docs/results.md):
-#   quadruped_walk, wave-3 agent, seed 0, 100k (`python benchmarks/learning.py --tasks
+#   quadruped_walk, wave-3 agent, seeds 0-2, 100k (`python benchmarks/learning.py --tasks
 #   quadruped_walk --seeds 1 --label wave5 agent.double_q=true agent.svgd_space=pretanh
-#   agent.tau=0.005 agent.reward_scale=300`): 48 at 100k, best 281 at 60k (SAC 169 +- 43);
+#   agent.tau=0.005 agent.reward_scale=300`, `--first-seed 1`, `--first-seed 2`): 138 +- 103
+#   at 100k (48 / 250 / 117; SAC 169 +- 52), fresh episodes bimodal (walking ~570 when the
+#   suite's random start lets it stand, ~10 lying);
 #   quadruped_run_any, same agent, seed 0: stands after 5k steps, 500k steps did not teach it to
 #   run or to right itself from the suite's random start orientation (the family now starts
 #   upright, tasks/quadruped.py); from the upright start (code 3cd988d, 350k steps) it stands
