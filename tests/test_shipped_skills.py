@@ -10,20 +10,22 @@ from skilltransfer.cli import main
 from skilltransfer.registry import Registry
 
 SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints"
-# skill folder -> (the broad task it was trained on, a target task of its family)
+# skill folder -> (its version folder, the broad task it was trained on, a target of its family)
 AGENT = ["agent.double_q=true", "agent.svgd_space=pretanh", "agent.tau=0.005"]
 SKILLS = {
-    "cheetah-run-any": ("cheetah_run_any", "cheetah_run_backward"),
-    "walker-run-any": ("walker_run_any", "walker_run_backward"),
-    "quadruped-run-any": ("quadruped_run_any", "quadruped_goal_wall"),
+    "cheetah-run-any": ("v1", "cheetah_run_any", "cheetah_run_backward"),
+    "walker-run-any": ("v1", "walker_run_any", "walker_run_backward"),
+    "quadruped-run-any": ("v1", "quadruped_run_any", "quadruped_goal_wall"),
+    # v2: 120k steps (v1, not shipped) continued to 240k with `pretrain resume=`
+    "quadruped-walk-away": ("v2", "quadruped_walk_away", "quadruped_goal_wall"),
 }
 
 
 @pytest.mark.parametrize("name", sorted(SKILLS))
 def test_a_shipped_skill_finetunes_by_path(name, workdir, capsys):
-    folder = SHIPPED / name / "v1"
+    version, trained_on, target = SKILLS[name]
+    folder = SHIPPED / name / version
     meta = json.loads((folder / "metadata.json").read_text())
-    trained_on, target = SKILLS[name]
     assert meta["task"] == trained_on and meta["complete"] is True
     argv = ["finetune", "--from", str(folder), f"task={target}", "hydra.run.dir=ft"]
     tiny = ["steps=40", "train.min_replay=20", "eval.interval=40", "eval.episodes=1"]
