@@ -276,9 +276,9 @@ class ObservationFlattener:
 
     def field(self, flat: np.ndarray, key: str) -> np.ndarray:
         """The part of a flat vector (or of a stack of them, last axis) that holds `key`."""
-        start = sum(self.sizes[: self.keys.index(key)])
-        size = self.sizes[self.keys.index(key)]
-        return np.asarray(flat)[..., start : start + size]
+        index = self.keys.index(key)
+        start = sum(self.sizes[:index])
+        return np.asarray(flat)[..., start : start + self.sizes[index]]
 
     def describe(self) -> list[dict]:
         """The order and shapes, for checkpoints and rollout metadata."""

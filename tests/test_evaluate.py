@@ -56,7 +56,7 @@ def test_evaluate_reports_the_torso_path_on_a_goal_task(workdir, capsys):
     assert main([*argv, "hydra.run.dir=ev", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     end = np.asarray(summary["final_positions"][0])
-    # The reward's own distance, from the episode's last physics state, agrees with the summary.
+    # Distances and end position come from the same observed path, so they must agree.
     assert summary["goal_distances_final"][0] == pytest.approx(np.hypot(*(end - [7, 0])), abs=1e-2)
     assert summary["goal_distances_min"][0] <= summary["goal_distances_final"][0] + 1e-9
     assert summary["displacements"][0] == pytest.approx(np.hypot(*end), abs=1e-2)  # from (0, 0)

@@ -16,9 +16,10 @@
 #   run or to right itself from the suite's random start orientation (the family now starts
 #   upright, tasks/quadruped.py); from the upright start (code 3cd988d, 350k steps) it stands
 #   steadily (516 / 518 on 10 fresh episodes, det / stoch: no reason to change the evaluation
-#   mode) but does not run. quadruped_walk_away at 300 (seed 0, 240k steps): walks 4.1 m from
-#   its start in 20 s (docs/results.md), the first quadruped skill here that travels. At scale 30 (113k steps, before the reward floor) it learned
-#   nothing, but that run lacked the floor too, so it does not isolate the scale.
+#   mode) but does not run. At scale 30 (113k steps, before the reward floor) it learned
+#   nothing, but that run lacked the floor too, so it does not isolate the scale;
+#   quadruped_walk_away, same agent at 300, seed 0, 240k steps: walks 4.1 m from its start in
+#   20 s, the first quadruped skill here that travels (docs/results.md).
 # The soft value's bias is largest here (12-D actions): at quadruped-run-any@v2 (308k steps),
 # V from 16 uniform samples is 87 per step below V (scaled rewards are at most 300 per step);
 # the policy proposal leaves 81 (benchmarks/value_bias.py; docs/results.md).

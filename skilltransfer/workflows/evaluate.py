@@ -4,7 +4,8 @@ Runs the checkpoint's policy (on its own task unless `task=` names another of it
 every episode to MCAP under `rollouts/`, and writes `summary.json` and `run.json`; on multigoal
 tasks also the paper's figure (`trajectories.png`) and which goal each episode reached; on tasks
 that observe the torso's world `position` (the quadruped family) where each episode ended, how
-far it got from its start and, on goal tasks, how close it came to the goal. stdout
+far it got from its start, the length of its path and, on goal tasks, how close it came to the
+goal. stdout
 is a short text summary, or with `--json` the summary as one JSON object and nothing else.
 """
 
@@ -151,9 +152,8 @@ def _path_summary(env, flatten: ObservationFlattener, results) -> dict:
     length and, on a goal task (`task.layout`), its distance to the goal at the end and at the
     closest."""
     paths = [flatten.field(np.stack(r.observations), "position").astype(float) for r in results]
-    finals = [path[-1] for path in paths]
     summary: dict = {
-        "final_positions": [end.round(3).tolist() for end in finals],
+        "final_positions": [path[-1].round(3).tolist() for path in paths],
         "displacements": [float(np.linalg.norm(p[-1] - p[0])) for p in paths],
         # Far longer than the displacement: rocking or circling, not travelling.
         "path_lengths": [float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) for p in paths],
