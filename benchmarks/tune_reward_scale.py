@@ -2,6 +2,7 @@
 policy on the same evaluation seeds.
 
     python benchmarks/tune_reward_scale.py --task cheetah_run_any --steps 20000 --scales 3 10 30 100
+        [--jobs J] [--threads T]
 
 Each run is `skilltransfer pretrain` with deterministic evaluations (5 episodes on the eval
 seed) every 5000 steps; the table lists the final and best evaluation returns. Results go to
@@ -47,6 +48,12 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("runs/tune"))
     parser.add_argument("--jobs", type=int, default=1, help="runs at a time")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch threads per run (default: the cores over --jobs; pass 1 beside other work)",
+    )
     args = parser.parse_args()
 
     def command(scale: float) -> list[str]:
@@ -67,7 +74,7 @@ def main() -> None:
             f"name=tune-{args.task}-{scale:g}",
             f"hydra.run.dir={run_dir(scale)}",
             # parallel runs share the cores: oversubscribed torch threads run ~10x slower
-            f"threads={max(1, (os.cpu_count() or 1) // args.jobs)}",
+            f"threads={args.threads or max(1, (os.cpu_count() or 1) // args.jobs)}",
         ]
 
     def run_dir(scale: float) -> Path:
