@@ -67,6 +67,7 @@ VARIANTS = {
     "double_q": replace(CONFIG, double_q=True),
     "pretanh": replace(CONFIG, svgd_space="pretanh"),
     "anneal": replace(CONFIG, anneal_updates=20, alpha_final=0.05),
+    "sampler_delay": replace(CONFIG, sampler_delay=10, double_q=True, svgd_space="pretanh"),
     "wave3": replace(CONFIG, double_q=True, svgd_space="pretanh", tau=0.005),
     "policy_value": replace(CONFIG, value_proposal="policy"),
     "wave3_policy_value": replace(

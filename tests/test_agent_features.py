@@ -1,6 +1,6 @@
-"""Features beyond the paper's update, in both implementations: clipped double Q and the
-fine-tuning schedule (annealed temperature, fewer fixed SVGD particles), the soft value's
-policy proposal."""
+"""Features beyond the paper's update, in both implementations: clipped double Q, the
+fine-tuning schedule (annealed temperature, fewer fixed SVGD particles) and sampler delay, the
+soft value's policy proposal."""
 
 import math
 
@@ -106,3 +106,20 @@ def test_policy_proposal_target_of_a_constant_q_is_q_plus_log_volume(agent_class
         b = batch()
         b["next_obs"] = torch.randn(8, 3, generator=g)
         assert all(torch.isfinite(v) for v in agent.update(b).values())
+
+
+def test_sampler_delay_trains_q_alone_then_the_sampler_too(agent_class):
+    """sampler_delay = 3: the first three updates move Q and leave the sampler's weights as
+    they were (no SVGD step, svgd_norm 0); the fourth moves the sampler."""
+    agent = agent_class(3, 2, SQLConfig(sampler_delay=3, batch_size=8, svgd_particles=8), seed=0)
+
+    def weights(prefix: str) -> dict[str, torch.Tensor]:
+        return {k: v.clone() for k, v in agent.state()[0].items() if k.startswith(prefix)}
+
+    sampler, q = weights("sampler/"), weights("q/")
+    for _ in range(3):
+        assert float(agent.update(batch())["svgd_norm"]) == 0.0
+    assert all(torch.equal(v, sampler[k]) for k, v in weights("sampler/").items())
+    assert not all(torch.equal(v, q[k]) for k, v in weights("q/").items())
+    assert float(agent.update(batch())["svgd_norm"]) > 0
+    assert not all(torch.equal(v, sampler[k]) for k, v in weights("sampler/").items())

@@ -4,9 +4,11 @@ import json
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from skilltransfer.cli import main
 from skilltransfer.registry import Registry
+from skilltransfer.workflows.finetune import transfer_variant
 
 TINY = [
     "steps=90",
@@ -118,3 +120,20 @@ def test_q_recentre_shifts_the_transferred_q_once(pretrained, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "transfer=all or transfer=q" in err
     assert not (pretrained / "ft2" / "run.json").exists()
+
+
+def test_transfer_variant_names_each_option_that_differs_from_plain_transfer():
+    def cfg(**keys):
+        agent = {"anneal_updates": 0, "sampler_delay": 0, **keys.pop("agent", {})}
+        plain = {"transfer": "all", "q_recentre": False, "prefill_episodes": 0, "agent": agent}
+        return OmegaConf.create({**plain, **keys})
+
+    assert transfer_variant(cfg()) == []
+    assert transfer_variant(cfg(q_recentre=True, agent={"sampler_delay": 5000})) == [
+        "q_recentre",
+        "sampler_delay=5000",
+    ]
+    assert transfer_variant(cfg(transfer="sampler", agent={"anneal_updates": 10})) == [
+        "transfer=sampler",
+        "anneal=10",
+    ]

@@ -60,6 +60,13 @@ class SQLConfig:
         0, "updates over which alpha and the fixed particles anneal; 0 = off", ge=0
     )
     alpha_final: float = option(1e-3, "alpha at the end of the schedule", gt=0)
+    # Fine-tuning: a transferred Q fits the new reward before the sampler follows its gradient,
+    # so the skill is not steered by a Q that still values the old reward (or its mid-way mix).
+    sampler_delay: int = option(
+        0,
+        "first updates that train Q alone (no SVGD step); 0 = the sampler trains from the start",
+        ge=0,
+    )
 
     @classmethod
     def from_dict(cls, values: dict) -> SQLConfig:

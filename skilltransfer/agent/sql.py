@@ -29,8 +29,9 @@ where a tanh saturates and its gradient vanishes.
 
 Options beyond the paper: clipped double Q (`double_q`, softlearning's SQL: the minimum of two
 Q networks in the target and in the SVGD energy), Polyak targets (`tau`), the soft value's
-samples drawn near the sampler's particles instead of uniformly (`value_proposal: policy`), and
-the paper's fine-tuning schedule (`anneal_updates`: alpha and the fixed particles annealed).
+samples drawn near the sampler's particles instead of uniformly (`value_proposal: policy`),
+the paper's fine-tuning schedule (`anneal_updates`: alpha and the fixed particles annealed), and
+for fine-tuning `sampler_delay` (the first updates train Q alone; the sampler holds still).
 """
 
 from __future__ import annotations
@@ -184,7 +185,10 @@ class SQLAgent:
             q2_loss = 0.5 * (self.q2(obs, action).squeeze(-1) - target).square().mean()
             self._step(self.q2_optim, q2_loss)
 
-        phi = self.sampler_step(obs, self.energy_gradient, alpha, num_fixed)  # the Q just updated
+        if self.updates >= cfg.sampler_delay:
+            phi = self.sampler_step(obs, self.energy_gradient, alpha, num_fixed)  # the new Q
+        else:  # `sampler_delay`: Q alone for now; the sampler and its noise stream hold still
+            phi = torch.zeros(1, self.act_dim)
 
         self.updates += 1
         self._update_targets()

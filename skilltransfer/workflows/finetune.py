@@ -43,6 +43,8 @@ def transfer_variant(cfg: DictConfig) -> list[str]:
         words.append(f"prefill={cfg.prefill_episodes}")
     if cfg.agent.anneal_updates:
         words.append(f"anneal={cfg.agent.anneal_updates}")
+    if cfg.agent.sampler_delay:
+        words.append(f"sampler_delay={cfg.agent.sampler_delay}")
     return words
 
 

@@ -213,7 +213,10 @@ class FastSQLAgent:
             optim.step()
         q_loss, q_pred = losses[0]
 
-        phi = self.sampler_step(obs, self.energy_gradient, alpha, num_fixed)  # the Qs just updated
+        if self.updates >= cfg.sampler_delay:
+            phi = self.sampler_step(obs, self.energy_gradient, alpha, num_fixed)  # the new Qs
+        else:  # `sampler_delay`: Q alone, as the reference
+            phi = torch.zeros(1, self.act_dim)
 
         self.updates += 1
         self._update_target()
