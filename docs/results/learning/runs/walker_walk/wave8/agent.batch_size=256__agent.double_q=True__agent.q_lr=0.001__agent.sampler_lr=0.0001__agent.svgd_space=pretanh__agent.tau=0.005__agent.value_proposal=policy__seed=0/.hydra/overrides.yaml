@@ -1,0 +1,16 @@
+- +task_defaults=walker
+- task=walker_walk
+- arm=scratch
+- seed=0
+- steps=100000
+- jobs=1
+- threads=1
+- rollouts.eval=False
+- registry=/work/exp12/runs/learning-registry
+- agent.double_q=True
+- agent.svgd_space=pretanh
+- agent.tau=0.005
+- agent.value_proposal=policy
+- agent.q_lr=0.001
+- agent.sampler_lr=0.0001
+- agent.batch_size=256
