@@ -28,3 +28,29 @@ def test_family_defaults_set_the_reward_scale(task, scale):
 def test_the_command_line_wins_over_family_defaults():
     cfg, _ = load_config("pretrain", ["task=quadruped_walk", "agent.reward_scale=7"])
     assert cfg.agent.reward_scale == 7.0
+
+
+# walker.yaml's wave-8 agent (its measured winner), on every walker task and nowhere else
+WAVE8 = {
+    "double_q": True,
+    "svgd_space": "pretanh",
+    "tau": 0.005,
+    "value_proposal": "policy",
+    "q_lr": 0.001,
+    "sampler_lr": 0.0001,
+    "batch_size": 256,
+}
+
+
+@pytest.mark.parametrize("task", ["walker_walk", "walker_run_any", "walker_run_backward"])
+def test_walker_tasks_get_the_wave8_agent(task):
+    cfg, _ = load_config("pretrain", [f"task={task}"])
+    assert {key: cfg.agent[key] for key in WAVE8} == WAVE8
+
+
+def test_other_families_keep_the_agent_defaults():
+    cfg, _ = load_config("pretrain", ["task=cheetah_run"])
+    assert cfg.agent.batch_size == 128 and not cfg.agent.double_q
+    assert cfg.agent.value_proposal == "uniform" and cfg.agent.q_lr == 0.0003
+    walker, _ = load_config("finetune", ["task=walker_walk", "agent.batch_size=64"])
+    assert walker.agent.batch_size == 64 and walker.agent.double_q  # the command line wins

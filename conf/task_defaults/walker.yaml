@@ -40,8 +40,31 @@
 # code 3cd988d, seeds 0-2): 110 +- 57 at 20k, 278 +- 53 at 50k, 474 +- 122 at 100k (IQM 474
 # [354, 597]; per seed 597 / 354 / 472), final/best 1.00, fresh episodes 483 / 475: ahead of
 # wave 6 on average, intervals overlapping, 600 not reached; opt-in like wave 6.
+# Wave 8, wave 7 with batch 256 (code f152d0a, seeds 0-2; `python benchmarks/learning.py
+# --tasks walker_walk --first-seed 0 --seeds 1 --jobs 1 --label wave8 agent.double_q=true
+# agent.svgd_space=pretanh agent.tau=0.005 agent.value_proposal=policy agent.q_lr=0.001
+# agent.sampler_lr=0.0001 agent.batch_size=256`, then --first-seed 1, 2): 200 +- 78 at 20k,
+# 415 +- 223 at 50k, 606 +- 340 at 100k (IQM 606 [254, 931]; per seed 931 / 254 / 634),
+# final/best 0.99, fresh episodes 613 / 602. Seed 1 crawls (benchmarks/walker_gait.py: 1.28
+# m/s with the torso at 0.45 m, where standing pays from 1.2 m) and sat at 190-253 from 20k on;
+# seed 0 walks upright (1.25 m, 1.60 m/s, 970), seed 2 stooped (0.86 m, 0.94 m/s). It costs
+# 1.7x the wall-clock per step (48 against 29 min per 100k, two runs side by side) and still
+# earns it per minute: at wave 7's 28.8 minutes it stood at 539 (55-60k steps) against wave
+# 7's 474. Width 256 with batch 256 ran 10.5 steps/s (2.6 h per 100k, about 3x wave 8's time)
+# and was stopped at 2.5k steps. These are the walker
+# family's defaults: they reach walker tasks only (the cheetah file, which docs/performance.md's
+# e2e target runs, is untouched). Runs of docs/results.md made before wave 8 pass their agent
+# in full or name their code version; at a later version add `agent.value_proposal=uniform
+# agent.q_lr=0.0003 agent.sampler_lr=0.0003 agent.batch_size=128` to rerun them.
 agent:
   reward_scale: 100.0
+  double_q: true
+  svgd_space: pretanh
+  tau: 0.005
+  value_proposal: policy
+  q_lr: 0.001
+  sampler_lr: 0.0001
+  batch_size: 256
 steps: 100000
 eval:
   interval: 5000
