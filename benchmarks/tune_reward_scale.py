@@ -6,7 +6,7 @@ policy on the same evaluation seeds.
 
 Each run is `skilltransfer pretrain` with deterministic evaluations (5 episodes on the eval
 seed) every 5000 steps; the table lists the final and best evaluation returns. Results go to
-benchmarks/results/reward_scale_<task>.json.
+benchmarks/results/reward_scale_<task>.json (`_seed<S>` added for seeds other than 0).
 """
 
 from __future__ import annotations
@@ -115,7 +115,8 @@ def main() -> None:
         "random_policy_return": random_return,
         "runs": rows,
     }
-    out = Path("benchmarks/results") / f"reward_scale_{args.task}.json"
+    suffix = "" if args.seed == 0 else f"_seed{args.seed}"  # seed 0 keeps the first name
+    out = Path("benchmarks/results") / f"reward_scale_{args.task}{suffix}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2))
     print(f"{'scale':>8} {'final':>8} {'best':>8}   (random policy {random_return:.1f})")
