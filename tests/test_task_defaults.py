@@ -17,7 +17,9 @@ from skilltransfer.config import load_config
         ("quadruped_walk_away", 300.0),
         ("quadruped_walk", 300.0),  # family quadruped_move layers the quadruped file
         ("multigoal", 0.1),
-        ("swimmer_swimmer6", 30.0),  # no file for swimmer: the agent's own default
+        ("swimmer_swimmer6", 100.0),
+        ("swimmer_swim_any", 100.0),
+        ("swimmer_swimmer15", 30.0),  # a family of its own, untuned: the agent's default
     ],
 )
 def test_family_defaults_set_the_reward_scale(task, scale):
