@@ -1,0 +1,17 @@
+- +task_defaults=quadruped
+- task=quadruped_goal_wall
+- steps=50000
+- eval.interval=5000
+- eval.episodes=5
+- eval.deterministic=False
+- registry=runs/transfer-registry
+- threads=1
+- rollouts.eval=False
+- agent.double_q=True
+- agent.svgd_space=pretanh
+- agent.tau=0.005
+- agent.reward_scale=300
+- seed=2
+- agent.sampler_delay=5000
+- arm='quadruped-walk-away@v2'
+- jobs=1
