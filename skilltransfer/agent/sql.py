@@ -188,7 +188,7 @@ class SQLAgent:
         if self.updates >= cfg.sampler_delay:
             phi = self.sampler_step(obs, self.energy_gradient, alpha, num_fixed)  # the new Q
         else:  # `sampler_delay`: Q alone for now; the sampler and its noise stream hold still
-            phi = torch.zeros(1, self.act_dim)
+            phi = obs.new_zeros(1, self.act_dim)  # on the batch's device, as the metrics
 
         self.updates += 1
         self._update_targets()

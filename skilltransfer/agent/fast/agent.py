@@ -216,7 +216,7 @@ class FastSQLAgent:
         if self.updates >= cfg.sampler_delay:
             phi = self.sampler_step(obs, self.energy_gradient, alpha, num_fixed)  # the new Qs
         else:  # `sampler_delay`: Q alone, as the reference
-            phi = torch.zeros(1, self.act_dim)
+            phi = obs.new_zeros(1, self.act_dim)  # on the batch's device, as the metrics
 
         self.updates += 1
         self._update_target()
