@@ -18,7 +18,9 @@ The report (`<out>/README.md`, `summary.json`, one figure per task) groups runs 
 (label plus the overrides other than the seed): mean +- sd and IQM with a 95% stratified
 bootstrap CI at 20k, 50k and 100k steps, the ratio of the final to the best point of the mean
 curve (sag), wall-clock minutes, and the SAC anchor at the same steps
-(benchmarks/anchors/sac_dmc_state.csv: pytorch_sac, 3 seeds).
+(benchmarks/anchors/sac_dmc_state.csv: pytorch_sac, 3 seeds); and the return each variant
+had reached after M wall-clock minutes (`--minutes`), since on 2 cores a variant that costs
+more per step must earn it per minute.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ ANCHORS = REPO / "benchmarks" / "anchors" / "sac_dmc_state.csv"
 DEFAULT_OUT = REPO / "docs" / "results" / "learning"
 TASKS = ["cheetah_run", "walker_walk", "quadruped_walk"]
 CHECKPOINTS = (20_000, 50_000, 100_000)
+MINUTES = (10, 20, 30, 45)  # wall-clock checkpoints of the per-minute table (--minutes)
 # keys that are the same for every run of an invocation: not part of a variant's name
 FIXED_KEYS = [
     "task",
@@ -73,12 +76,21 @@ def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
         help="evaluate each finished run's checkpoint on EPISODES fresh episodes, deterministic "
         "(xi = 0) and stochastic, into its folder's eval_modes.json (needs --registry)",
     )
+    parser.add_argument(
+        "--minutes",
+        type=float,
+        nargs="+",
+        default=list(MINUTES),
+        help="wall-clock minutes at which the report compares variants (return per minute)",
+    )
     args, overrides = parser.parse_known_args(argv)
     bad = [o for o in overrides if "=" not in o]
     if bad:
         parser.error(f"expected Hydra overrides key=value, got {bad}")
     if args.seeds < 1 or args.steps < 1 or args.jobs < 1:
         parser.error("--seeds, --steps and --jobs must be >= 1")
+    if any(m <= 0 for m in args.minutes):
+        parser.error("--minutes must be > 0")
     return args, overrides
 
 
@@ -194,6 +206,15 @@ def at_step(run: dict, step: int) -> float:
     return float(returns[hit[0]]) if hit.size else np.nan
 
 
+def at_minute(run: dict, minutes: float) -> float:
+    """The last evaluation return at or before `minutes` of wall-clock (nan where the run
+    trained for less than `minutes`: its final return is not what it would have reached)."""
+    wall, returns = run["eval"].get("wall_s"), run["eval"]["return_mean"]
+    if wall is None or wall.size == 0 or wall[-1] < minutes * 60:
+        return np.nan
+    return float(returns[np.nonzero(wall <= minutes * 60)[0][-1]])
+
+
 def iqm_ci(values: np.ndarray, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
     from skilltransfer.report.metrics import iqm, percentile_interval, stratified_bootstrap
 
@@ -203,8 +224,16 @@ def iqm_ci(values: np.ndarray, reps: int = 2000, seed: int = 0) -> tuple[float, 
     return float(iqm(values)), float(low), float(high)
 
 
-def summarise(task: str, variant: str, runs: list[dict]) -> dict:
+def summarise(
+    task: str, variant: str, runs: list[dict], minutes: tuple[float, ...] = MINUTES
+) -> dict:
     row: dict = {"task": task, "variant": variant, "seeds": sorted(r["seed"] for r in runs)}
+    row["minutes"] = {}
+    for m in minutes:
+        values = [v for v in (at_minute(r, m) for r in runs) if np.isfinite(v)]
+        if values:
+            sd = float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
+            row["minutes"][f"{m:g}"] = {"n": len(values), "mean": float(np.mean(values)), "sd": sd}
     for step in CHECKPOINTS:
         values = np.array([at_step(r, step) for r in runs])
         values = values[np.isfinite(values)]
@@ -346,10 +375,10 @@ def anchor_cell(task: str, step: int) -> str:
     return f"{np.mean(values):.0f} +- {np.std(values, ddof=1):.0f}"
 
 
-def report(out: Path) -> dict:
+def report(out: Path, minutes: tuple[float, ...] = MINUTES) -> dict:
     found = load_runs(out)
     rows = [
-        summarise(task, variant, runs)
+        summarise(task, variant, runs, minutes)
         for task, variants in sorted(found.items())
         for variant, runs in sorted(variants.items())
     ]
@@ -385,6 +414,22 @@ def report(out: Path) -> dict:
                 + f" | {num('final_over_best')} | {num('wall_min', 1)} | {num('q_gap_final', 1)}"
                 f" | {num('particle_std_final')} | {num('saturation_final')} |"
             )
+    lines += [
+        "",
+        "Return per wall-clock minute: each run's last evaluation at or before M minutes (only",
+        "runs that trained at least M minutes; `--minutes` sets M), mean +- sd (n):",
+        "",
+        "| task | variant | " + " | ".join(f"{m:g} min" for m in minutes) + " |",
+        "| --- | --- | " + " | ".join("---" for _ in minutes) + " |",
+    ]
+    for row in rows:
+        cells = []
+        for m in minutes:
+            entry = row["minutes"].get(f"{m:g}")
+            cells.append(
+                f"{entry['mean']:.0f} +- {entry['sd']:.0f} (n={entry['n']})" if entry else "-"
+            )
+        lines.append(f"| {row['task']} | {row['variant']} | " + " | ".join(cells) + " |")
     moded = [r for r in rows if "final_deterministic" in r]
     if moded:
         lines += [
@@ -414,7 +459,7 @@ def main(argv: list[str] | None = None) -> int:
         train(args, overrides)
     if args.eval_modes:
         evaluate_modes(args.out, args.registry, args.eval_modes)
-    report(args.out)
+    report(args.out, tuple(args.minutes))
     return 0
 
 

@@ -59,3 +59,29 @@ def test_report_tables_mean_sd_iqm_sag_and_anchor(tmp_path):
     assert "| cheetah_run | **SAC anchor** | 59 +- 3 |" in text  # from the anchors CSV
     assert "wave agent.tau=0.005" in text
     assert (tmp_path / "cheetah_run.png").stat().st_size > 10_000
+
+
+def test_report_compares_variants_at_the_same_wall_clock_minutes(tmp_path):
+    # fake_run evaluates every minute (10k steps); the slow variant reaches each step later
+    fake_run(tmp_path, "fast", 0, [0, 10, 20, 30, 40, 50, 60, 70, 80, 90, 100])
+    fake_run(tmp_path, "fast", 1, [0, 30, 40, 50, 60, 70, 80, 90, 100, 110, 120])
+    slow = tmp_path / "runs" / "cheetah_run" / "wave" / "slow__seed=0"
+    fake_run(tmp_path, "slow", 0, [0, 50, 100])
+    eval_csv = (slow / "eval.csv").read_text().splitlines()
+    rows = [line.split(",") for line in eval_csv[1:]]
+    for i, row in enumerate(rows):
+        row[4] = str(240.0 * i)  # 4 minutes per 10k steps
+    (slow / "eval.csv").write_text("\n".join([eval_csv[0], *(",".join(r) for r in rows)]))
+
+    rows = {r["variant"]: r for r in learning.report(tmp_path, minutes=(2.5, 8, 11))["rows"]}
+    fast, slow_row = rows["wave fast"]["minutes"], rows["wave slow"]["minutes"]
+    # the last evaluation at or before M minutes: 2 min for both fast seeds at 2.5 min
+    assert fast["2.5"] == {"n": 2, "mean": 30.0, "sd": pytest.approx(np.std([20, 40], ddof=1))}
+    assert slow_row["2.5"]["mean"] == 0.0  # its first 10k ended at 4 min
+    assert slow_row["8"] == {"n": 1, "mean": 100.0, "sd": 0.0}
+    assert fast["8"]["mean"] == pytest.approx(90.0)
+    # runs that trained for less than M minutes are left out, not counted at their final
+    assert "11" not in fast and "11" not in slow_row
+    text = (tmp_path / "README.md").read_text()
+    assert "| 2.5 min | 8 min | 11 min |" in text
+    assert "| cheetah_run | wave slow | 0 +- 0 (n=1) | 100 +- 0 (n=1) | - |" in text
