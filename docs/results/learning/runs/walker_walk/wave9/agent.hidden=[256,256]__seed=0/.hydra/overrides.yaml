@@ -1,0 +1,10 @@
+- +task_defaults=walker
+- task=walker_walk
+- arm=scratch
+- seed=0
+- steps=20000
+- jobs=1
+- threads=1
+- rollouts.eval=False
+- registry=/work/exp15/runs/learning-registry
+- agent.hidden=[256,256]
