@@ -1,0 +1,14 @@
+- +task_defaults=walker
+- task=walker_walk
+- arm=scratch
+- seed=2
+- steps=100000
+- jobs=1
+- threads=1
+- rollouts.eval=False
+- registry=/work/exp15/runs/learning-registry
+- agent.value_particles=50
+- agent.value_proposal=uniform
+- agent.q_lr=0.0003
+- agent.sampler_lr=0.0003
+- agent.batch_size=128
