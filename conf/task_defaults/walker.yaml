@@ -34,8 +34,9 @@
 # ea36c70): 104 +- 30 at 20k, 222 +- 99 at 50k, 432 +- 163 at 100k (IQM 432 [253, 571]; per
 # seed 472 / 253 / 571 against wave 4's 269 / 248 / 457), final/best 0.95, fresh episodes
 # 426 / 440. Ahead at every seed, intervals still overlapping, 600 not reached: kept opt-in
-# until more seeds separate it. K = 50 uniform samples (wave 5, seeds 0-1): 325 and 325 at
-# 100k (wave 4's: 269 / 248).
+# until more seeds separate it. K = 50 uniform samples (wave 5, seeds 0-2): 325 / 325 / 464 at
+# 100k, 371 +- 80 (IQM 371 [325, 464]; wave 4's K = 16: 269 / 248 / 457, 325 +- 115), Q gap
+# -15 per step (wave 4: -16): more uniform samples leave most of the bias.
 # Wave 7, wave 6 plus the paper's learning rates (agent.q_lr=0.001 agent.sampler_lr=0.0001;
 # code 3cd988d, seeds 0-2): 110 +- 57 at 20k, 278 +- 53 at 50k, 474 +- 122 at 100k (IQM 474
 # [354, 597]; per seed 597 / 354 / 472), final/best 1.00, fresh episodes 483 / 475: ahead of
@@ -50,8 +51,11 @@
 # seed 0 walks upright (1.25 m, 1.60 m/s, 970), seed 2 stooped (0.86 m, 0.94 m/s). It costs
 # 1.7x the wall-clock per step (48 against 29 min per 100k, two runs side by side) and still
 # earns it per minute: at wave 7's 28.8 minutes it stood at 539 (55-60k steps) against wave
-# 7's 474. Width 256 with batch 256 ran 10.5 steps/s (2.6 h per 100k, about 3x wave 8's time)
-# and was stopped at 2.5k steps. These are the walker
+# 7's 474. Width 256 (wave 9 = wave 8 + agent.hidden=[256,256], seeds 0-2, 20k steps: 2.6 h
+# per 100k here, so the budget is 20k, the wall time of ~65k wave-8 steps): 120 +- 52 at 20k
+# (107 / 178 / 76; wave 8 at 20k: 200 +- 78), and at 32 wall-clock minutes 73 +- 7 against wave
+# 8's 527 +- 282 (`python benchmarks/learning.py --report-only --minutes 32`): 2.9x the time per
+# step, and not ahead per step either. Not a default. These are the walker
 # family's defaults: they reach walker tasks only (the cheetah file, which docs/performance.md's
 # e2e target runs, is untouched). Runs of docs/results.md made before wave 8 pass their agent
 # in full or name their code version; at a later version add `agent.value_proposal=uniform
