@@ -1,0 +1,16 @@
+- +task_defaults=quadruped
+- task=quadruped_goal_umaze
+- steps=50000
+- eval.interval=5000
+- eval.episodes=5
+- eval.deterministic=False
+- threads=1
+- rollouts.eval=False
+- agent.double_q=True
+- agent.svgd_space=pretanh
+- agent.tau=0.005
+- agent.reward_scale=300
+- registry=runs/transfer-registry
+- seed=4
+- arm='quadruped-run-any@v1'
+- jobs=1
