@@ -50,9 +50,28 @@ def test_walker_tasks_get_the_wave8_agent(task):
     assert {key: cfg.agent[key] for key in WAVE8} == WAVE8
 
 
-def test_other_families_keep_the_agent_defaults():
-    cfg, _ = load_config("pretrain", ["task=cheetah_run"])
-    assert cfg.agent.batch_size == 128 and not cfg.agent.double_q
-    assert cfg.agent.value_proposal == "uniform" and cfg.agent.q_lr == 0.0003
+# cheetah.yaml's and quadruped.yaml's wave-3 agent, their measured winner
+WAVE3 = {"double_q": True, "svgd_space": "pretanh", "tau": 0.005}
+
+
+@pytest.mark.parametrize(
+    "task", ["cheetah_run", "cheetah_run_backward", "quadruped_walk_away", "quadruped_walk"]
+)
+def test_cheetah_and_quadruped_tasks_get_the_wave3_agent(task):
+    cfg, _ = load_config("pretrain", [f"task={task}"])
+    assert {key: cfg.agent[key] for key in WAVE3} == WAVE3
+    assert cfg.agent.batch_size == 128 and cfg.agent.value_proposal == "uniform"
+
+
+@pytest.mark.parametrize("task", ["multigoal", "swimmer_swim_any", "swimmer_swimmer15"])
+def test_other_families_keep_the_agent_defaults(task):
+    cfg, _ = load_config("pretrain", [f"task={task}"])
+    assert not cfg.agent.double_q and cfg.agent.tau == 0.0
+    assert cfg.agent.svgd_space == "action" and cfg.agent.q_lr == 0.0003
+
+
+def test_the_command_line_wins_over_the_family_agent():
     walker, _ = load_config("finetune", ["task=walker_walk", "agent.batch_size=64"])
-    assert walker.agent.batch_size == 64 and walker.agent.double_q  # the command line wins
+    assert walker.agent.batch_size == 64 and walker.agent.double_q
+    cheetah, _ = load_config("pretrain", ["task=cheetah_run", "agent.double_q=false"])
+    assert not cheetah.agent.double_q and cheetah.agent.tau == 0.005

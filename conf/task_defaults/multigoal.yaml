@@ -1,6 +1,6 @@
 # @package _global_
-# The authors' multigoal example: batch 64, 32 SVGD particles, reward scale 0.1
-# (equivalently alpha = 10 at reward scale 1), ~10k steps, updates from 100 transitions.
+# The authors' multigoal example (docs/results.md, "Multigoal"): batch 64, 32 SVGD particles,
+# reward scale 0.1 (alpha = 10 at scale 1), ~10k steps, updates from 100 transitions.
 agent:
   batch_size: 64
   svgd_particles: 32
