@@ -7,7 +7,7 @@ import torch
 from skilltransfer.agent.config import SQLConfig
 from skilltransfer.agent.fast import linear as layers
 from skilltransfer.agent.fast.agent import FastSQLAgent
-from skilltransfer.agent.fast.networks import QNetwork, Sampler
+from skilltransfer.agent.fast.networks import QNetwork, Sampler, min_action_gradient
 from skilltransfer.agent.fast.optim import FlatParameters
 from skilltransfer.agent.kernel import svgd_direction
 
@@ -85,6 +85,22 @@ def test_action_gradient_touches_no_parameter_gradient():
     torch.testing.assert_close(ours, theirs)
     assert torch.count_nonzero(flat.grad) == 0
     assert not any(p.requires_grad for p in q.parameters())
+
+
+@pytest.mark.parametrize("hidden", [[16, 16], [8, 8, 8]])
+def test_min_action_gradient_is_autograd_of_the_minimum(backend, hidden):
+    """Clipped double Q's driving term: each row back through its smaller network only."""
+    torch.manual_seed(2)
+    q1, q2 = QNetwork(3, 2, hidden), QNetwork(3, 2, hidden)
+    obs, actions = torch.randn(6, 3), torch.rand(5, 6, 2) * 2 - 1
+    q2.linears[-1].bias += (q1(obs, actions) - q2(obs, actions)).median() + 1e-3  # no ties
+    ours = min_action_gradient(q1, q2, obs, actions)
+    actions_ref = actions.clone().requires_grad_(True)
+    both = torch.minimum(plain(q1, obs, actions_ref)[0], plain(q2, obs, actions_ref)[0])
+    (theirs,) = torch.autograd.grad(both.sum(), actions_ref)
+    torch.testing.assert_close(ours, theirs, rtol=1e-4, atol=1e-5)
+    picked = (q1(obs, actions) <= q2(obs, actions)).sum().item()
+    assert 0 < picked < 30  # both networks supply rows, so both branches are exercised
 
 
 def test_sql_update_gradients_equal_autograd_on_its_losses():

@@ -32,7 +32,7 @@ from skilltransfer.agent.common import (
     with_twin_q,
 )
 from skilltransfer.agent.config import SQLConfig
-from skilltransfer.agent.fast.networks import QNetwork, Sampler
+from skilltransfer.agent.fast.networks import QNetwork, Sampler, min_action_gradient
 from skilltransfer.agent.fast.optim import Adam, FlatParameters
 from skilltransfer.agent.kernel import svgd_direction
 
@@ -232,9 +232,7 @@ class FastSQLAgent:
         min(Q1, Q2): the smaller Q's gradient (Q1's at ties)."""
         if not self.config.double_q:
             return self.q.action_gradient(obs, actions)
-        q1, grad1 = self.q.value_and_action_gradient(obs, actions)
-        q2, grad2 = self.q2.value_and_action_gradient(obs, actions)
-        return torch.where((q1 <= q2).unsqueeze(-1), grad1, grad2)
+        return min_action_gradient(self.q, self.q2, obs, actions)
 
     def sampler_step(
         self,

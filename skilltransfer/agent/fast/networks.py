@@ -74,6 +74,21 @@ class Trace:
             g = torch.ops.aten.threshold_backward(linear(g, weight.t()), h, 0)
         return self._first_layer_backward(g, grads, other_grad)
 
+    def input_gradient(self, rows: torch.Tensor) -> torch.Tensor:
+        """d(output)/d(other) of the output rows `rows` (indices into the flattened leading
+        axes) alone, no parameter gradients: (len(rows), other_dim), for a one-unit output.
+
+        Each row's backward pass reads only its own activations, so a subset costs its share.
+        """
+        layers = self.net.layers()
+        g = layers[-1][0].expand(rows.shape[0], -1)  # d out / d h_{L-1} = W_L for every row
+        for index in range(len(layers) - 1, 0, -1):
+            h = self.hidden[index - 1].index_select(0, rows)
+            if index < len(layers) - 1:
+                g = linear(g, layers[index][0].t())
+            g = torch.ops.aten.threshold_backward(g, h, 0)
+        return g @ layers[0][0][:, self.net.obs_dim :]
+
     def particles(self, start: int) -> Trace:
         """The trace of particles `start:` along the first leading axis (one that `other` has
         and `obs` does not, as in the sampler's (M, B) particles), for a backward pass through
@@ -193,6 +208,23 @@ class QNetwork(_PairMLP):
         grad = trace.backward(torch.ones_like(out))
         assert grad is not None  # without parameter gradients, backward returns the input's
         return out.squeeze(-1), grad
+
+
+def min_action_gradient(
+    q1: QNetwork, q2: QNetwork, obs: torch.Tensor, action: torch.Tensor
+) -> torch.Tensor:
+    """grad_a min(Q1, Q2)(s, a), shaped like the broadcast actions (clipped double Q's SVGD
+    driving term): each row's gradient is its smaller network's (Q1's at ties), so each row goes
+    back through that network alone, half the backward products of both networks' gradients."""
+    out1, trace1 = q1.traced(obs, action)
+    out2, trace2 = q2.traced(obs, action)
+    first = (out1 <= out2).reshape(-1)
+    grad = out1.new_empty(first.shape[0], action.shape[-1])
+    for trace, mask in ((trace1, first), (trace2, ~first)):
+        rows = mask.nonzero().squeeze(1)
+        if rows.numel():
+            grad[rows] = trace.input_gradient(rows)
+    return grad.view(*trace1.lead, -1)
 
 
 class Sampler(_PairMLP):
