@@ -21,15 +21,25 @@ curve (sag), wall-clock minutes, and the SAC anchor at the same steps
 (benchmarks/anchors/sac_dmc_state.csv: pytorch_sac, 3 seeds); and the return each variant
 had reached after M wall-clock minutes (`--minutes`), since on 2 cores a variant that costs
 more per step must earn it per minute.
+
+`--learner sb3` runs the peer a user would pick instead, Stable-Baselines3 SAC at its defaults
+(benchmarks/sb3_sac.py, the `bench` extra), on the same tasks and seeds with SQL's evaluation
+protocol on the same episodes (deterministic, `--eval-episodes` every `--eval-interval` steps,
+which should match the task defaults' `eval.*`: 5 every 5000 for cheetah and walker), one thread
+per run, into `<out>/runs/<task>/sb3_sac/seed=N/`; `--learner both` runs the SQL sweep and the
+SB3 queue side by side (`--jobs` each: `--jobs 1` on 2 cores), so the per-minute table compares
+the two under the same machine load. Its variant in the report is `sb3_sac`.
 """
 
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import csv
 import functools
 import json
 import shlex
+import subprocess
 import sys
 import zlib
 from collections import defaultdict
@@ -69,6 +79,15 @@ def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     parser.add_argument("--registry", type=Path, default=REPO / "runs" / "learning-registry")
     parser.add_argument("--report-only", action="store_true")
     parser.add_argument(
+        "--learner",
+        choices=["sql", "sb3", "both"],
+        default="sql",
+        help="sb3: Stable-Baselines3 SAC at its defaults (the `bench` extra) on the same tasks, "
+        "seeds and evaluation protocol; both: the SQL and SB3 queues side by side, --jobs each",
+    )
+    parser.add_argument("--eval-interval", type=int, default=5000, help="sb3 arm's evaluations")
+    parser.add_argument("--eval-episodes", type=int, default=5, help="sb3 arm's evaluations")
+    parser.add_argument(
         "--eval-modes",
         type=int,
         default=0,
@@ -95,6 +114,50 @@ def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
 
 
 def train(args: argparse.Namespace, overrides: list[str]) -> None:
+    """The SQL sweep, the SB3 queue, or both at once (each in its own thread of processes)."""
+    if args.learner == "sql":
+        train_sql(args, overrides)
+    elif args.learner == "sb3":
+        train_sb3(args)
+    else:
+        with concurrent.futures.ThreadPoolExecutor(1) as pool:
+            sb3 = pool.submit(train_sb3, args)
+            train_sql(args, overrides)
+            sb3.result()
+
+
+def train_sb3(args: argparse.Namespace) -> None:
+    """SB3 SAC at its defaults, one thread per run, `--jobs` at a time, into
+    `<out>/runs/<task>/sb3_sac/seed=N/` (finished folders are kept, as for SQL)."""
+    commands = []
+    for task in args.tasks:
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
+            folder = args.out / "runs" / task / "sb3_sac" / f"seed={seed}"
+            if (folder / "run.json").exists():
+                continue
+            commands.append([
+                sys.executable, str(REPO / "benchmarks" / "sb3_sac.py"), "--task", task,
+                "--seed", str(seed), "--steps", str(args.steps), "--threads", "1",
+                "--out", str(folder), "--eval-interval", str(args.eval_interval),
+                "--eval-episodes", str(args.eval_episodes),
+                "--fresh-episodes", str(args.eval_modes or 10),
+            ])  # fmt: skip
+    with concurrent.futures.ThreadPoolExecutor(args.jobs) as pool:
+        for command, code in zip(commands, pool.map(run_logged, commands)):
+            if code:
+                print(f"learning: sb3 run failed ({code}): {shlex.join(command)}", file=sys.stderr)
+
+
+def run_logged(command: list[str]) -> int:
+    """Run one SB3 job, its output into its run folder's log."""
+    folder = Path(command[command.index("--out") + 1])
+    folder.mkdir(parents=True, exist_ok=True)
+    print("learning:", shlex.join(command), flush=True)
+    with (folder / "sb3.log").open("w") as log:
+        return subprocess.call(command, stdout=log, stderr=subprocess.STDOUT)
+
+
+def train_sql(args: argparse.Namespace, overrides: list[str]) -> None:
     from skilltransfer.config import task_defaults_overrides
     from skilltransfer.workflows.compare import multirun
 
@@ -172,7 +235,8 @@ def load_runs(out: Path) -> dict[str, dict[str, list[dict]]]:
     for run_json in sorted((out / "runs").glob("*/*/*/run.json")):
         folder = run_json.parent
         info = json.loads(run_json.read_text())
-        if "checkpoint" not in info or not (folder / "eval.csv").exists():
+        finished = "checkpoint" in info or info.get("finished") is True  # SQL | the SB3 arm
+        if not finished or not (folder / "eval.csv").exists():
             continue  # unfinished: a run that was stopped before its final save
         task, label = folder.parent.parent.name, folder.parent.name
         extra = [p for p in folder.name.split(ITEM_SEP) if p and not p.startswith("seed=")]
@@ -307,8 +371,11 @@ def figure(task: str, variants: dict[str, list[dict]], path: Path) -> None:
         steps, curves = aligned(runs, "return_mean")
         if not curves.size:
             continue
-        label = f"SQL {variant} ({len(runs)} seeds)"
-        mean, sd = curves.mean(axis=0), curves.std(axis=0)
+        learner = "SB3 SAC" if variant.startswith("sb3_sac") else "SQL"
+        label = f"{learner} {variant} ({len(runs)} seeds)"
+        # the band is +- the sample sd (ddof 1) for every curve, the SAC anchor's included
+        mean = curves.mean(axis=0)
+        sd = curves.std(axis=0, ddof=1) if len(curves) > 1 else np.zeros_like(mean)
         (line,) = by_step.plot(steps, mean, label=label)
         by_step.fill_between(steps, mean - sd, mean + sd, color=line.get_color(), alpha=0.15)
         for run in runs:
@@ -390,7 +457,8 @@ def report(out: Path, minutes: tuple[float, ...] = MINUTES) -> dict:
         "Generated by `python benchmarks/learning.py --report-only` from the run folders under",
         "`runs/` here (each holds its config.yaml, run.json with versions, eval.csv, metrics.csv).",
         "Evaluation: deterministic (sampler noise xi = 0) unless the variant says otherwise,",
-        "5 episodes every 5k steps. Cells: mean +- sd over seeds (IQM [95% bootstrap CI], n).",
+        "5 episodes every 5k steps (SB3 SAC: its mean action). Cells: mean +- sample sd",
+        "(ddof 1) over seeds (IQM [95% bootstrap CI], n); figure bands: +- the same sd.",
         "`final/best`: last point of the mean curve over its best point (1.0 = no sag).",
         "Wall-clock: 1 torch thread per run, two runs side by side on the 2-core machine.",
         "",

@@ -85,3 +85,59 @@ def test_report_compares_variants_at_the_same_wall_clock_minutes(tmp_path):
     text = (tmp_path / "README.md").read_text()
     assert "| 2.5 min | 8 min | 11 min |" in text
     assert "| cheetah_run | wave slow | 0 +- 0 (n=1) | 100 +- 0 (n=1) | - |" in text
+
+
+def test_sb3_runs_are_their_own_variant_beside_sql(tmp_path):
+    fake_run(tmp_path, "agent.tau=0.005", 0, [0, 10, 20])
+    sb3 = tmp_path / "runs" / "cheetah_run" / "sb3_sac" / "seed=0"
+    sb3.mkdir(parents=True)
+    with (sb3 / "eval.csv").open("w", newline="") as f:
+        f.write("env_steps,return_mean,return_std,episodes,wall_s\n0,1,0,5,0\n10000,7,0,5,60\n")
+    (sb3 / "run.json").write_text(json.dumps({"seed": 0, "task": "cheetah_run"}))
+    assert {r["variant"] for r in learning.report(tmp_path)["rows"]} == {"wave agent.tau=0.005"}
+    (sb3 / "run.json").write_text(json.dumps({"seed": 0, "task": "cheetah_run", "finished": True}))
+    rows = {r["variant"]: r for r in learning.report(tmp_path, minutes=(1,))["rows"]}
+    assert rows["sb3_sac"]["minutes"]["1"] == {"n": 1, "mean": 7.0, "sd": 0.0}
+    assert rows["sb3_sac"]["seeds"] == [0]
+
+
+def test_sb3_queue_runs_each_missing_seed_once_with_one_thread(tmp_path, monkeypatch):
+    calls = []
+    monkeypatch.setattr(learning, "run_logged", lambda command: calls.append(command) or 0)
+    done = tmp_path / "runs" / "walker_walk" / "sb3_sac" / "seed=11"
+    done.mkdir(parents=True)
+    (done / "run.json").write_text("{}")  # finished folders are kept, not rerun
+    args, _ = learning.parse(
+        ["--learner", "sb3", "--tasks", "cheetah_run", "walker_walk", "--seeds", "2",
+         "--first-seed", "10", "--steps", "3000", "--out", str(tmp_path)]
+    )  # fmt: skip
+    learning.train(args, [])
+    runs = {(c[c.index("--task") + 1], c[c.index("--seed") + 1]) for c in calls}
+    assert runs == {("cheetah_run", "10"), ("cheetah_run", "11"), ("walker_walk", "10")}
+    for command in calls:
+        assert command[command.index("--threads") + 1] == "1"
+        assert command[command.index("--steps") + 1] == "3000"
+        assert command[command.index("--eval-interval") + 1] == "5000"
+
+
+@pytest.mark.slow
+def test_sb3_arm_writes_a_run_folder_on_sql_evaluation_episodes(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("shimmy")
+    import subprocess
+    import sys
+
+    out = tmp_path / "seed=3"
+    script = Path(learning.__file__).parent / "sb3_sac.py"
+    subprocess.run(
+        [sys.executable, str(script), "--steps", "1200", "--threads", "1", "--seed", "3",
+         "--out", str(out), "--eval-interval", "400", "--eval-episodes", "1",
+         "--fresh-episodes", "2"],
+        check=True, capture_output=True, timeout=300,
+    )  # fmt: skip
+    evals = learning.read_eval(out / "eval.csv")
+    assert evals["env_steps"].tolist() == [0, 400, 800, 1200]
+    assert np.all(np.diff(evals["wall_s"]) > 0)
+    assert json.loads((out / "run.json").read_text())["finished"] is True
+    modes = json.loads((out / "eval_modes.json").read_text())
+    assert len(modes["deterministic"]["returns"]) == 2 == len(modes["stochastic"]["returns"])
