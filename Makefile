@@ -3,7 +3,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
 .PHONY: install test test-slow demo lint typecheck check format bench results-learning clean \
-	tasks-table report-screenshot
+	tasks-table report-screenshot gpu-check
 
 install: $(STAMP)
 
@@ -61,6 +61,11 @@ bench: install
 # --seeds/--steps/--tasks and extra overrides). Writes docs/results/learning/.
 results-learning: install
 	$(PY) benchmarks/learning.py $(LEARNING_ARGS)
+
+# The reference and fast agents held equal on the GPU, training speed there and the update's
+# share of it (CUDA when available, else a smaller CPU run); writes docs/performance.md's GPU table.
+gpu-check: install
+	$(PY) benchmarks/gpu_check.py $(GPU_CHECK_ARGS)
 
 # `skilltransfer tasks` reads this table instead of building ~60 environments (tests check it).
 tasks-table: install

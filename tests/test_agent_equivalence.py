@@ -95,6 +95,39 @@ def test_thirty_six_updates_give_the_same_losses_and_parameters(name):
         assert not torch.equal(reference.q_target.net[0].weight, reference.q.net[0].weight)
 
 
+# The family defaults at their tasks' sizes (conf/task_defaults/): (obs, act, config).
+WAVE3 = SQLConfig(double_q=True, svgd_space="pretanh", tau=0.005)
+FAMILY_DEFAULTS = {
+    "cheetah_run": (17, 6, WAVE3),
+    "walker_walk": (24, 6, replace(
+        WAVE3, value_proposal="policy", q_lr=1e-3, sampler_lr=1e-4, batch_size=256
+    )),
+    "quadruped_walk_away": (82, 12, WAVE3),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("task", FAMILY_DEFAULTS)
+def test_the_same_updates_at_the_family_defaults_shapes(task):
+    torch.set_num_threads(1)
+    obs_dim, act_dim, config = FAMILY_DEFAULTS[task]
+    reference = SQLAgent(obs_dim, act_dim, config, seed=5)
+    fast = FastSQLAgent(obs_dim, act_dim, config, seed=5)
+    g = torch.Generator().manual_seed(6)
+    b = config.batch_size
+    for _ in range(8):
+        batch = {
+            "obs": torch.randn(b, obs_dim, generator=g),
+            "action": torch.rand(b, act_dim, generator=g) * 2 - 1,
+            "reward": torch.rand(b, generator=g),
+            "next_obs": torch.randn(b, obs_dim, generator=g),
+            "discount": torch.ones(b),
+        }
+        ours, theirs = reference.update(batch), fast.update(batch)
+        for key in ours:
+            torch.testing.assert_close(ours[key], theirs[key], **TOL, msg=key)
+    assert_same_state(reference, fast)
+
+
 @pytest.mark.parametrize("source, dest", [(SQLAgent, FastSQLAgent), (FastSQLAgent, SQLAgent)])
 def test_each_loads_the_others_checkpoint_and_continues_identically(source, dest):
     torch.set_num_threads(1)
@@ -117,9 +150,8 @@ def test_auto_picks_fast_on_the_cpu_and_reference_elsewhere():
         assert resolve_impl(config, "cpu")[0] == "fast"
         assert isinstance(make_agent(OBS, ACT, config, device="cpu"), FastSQLAgent)
     impl, why = resolve_impl(SQLConfig(), "cuda")
-    assert impl == "reference" and "lacks device cuda" in why
+    assert impl == "reference" and "on cuda" in why
     assert resolve_impl(SQLConfig(impl="reference"), "cpu")[0] == "reference"
-    with pytest.raises(ValueError, match="device cuda"):
-        resolve_impl(SQLConfig(impl="fast"), "cuda")
+    assert resolve_impl(SQLConfig(impl="fast"), "cuda")[0] == "fast"  # asked for: allowed
     with pytest.raises(ValueError, match="agent.impl"):
         resolve_impl(SQLConfig(impl="turbo"), "cpu")

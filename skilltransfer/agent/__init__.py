@@ -1,9 +1,9 @@
 """The SQL agent: `make_agent` builds the implementation that `agent.impl` asks for.
 
 * `reference` (`skilltransfer.agent.sql`): autograd and torch.optim, the spec; every feature.
-* `fast` (`skilltransfer.agent.fast`): the same update with hand-written gradients, CPU only
-  (every option of the reference: double Q, both SVGD spaces, the fine-tuning schedule).
-* `auto`: fast where it supports the configuration, else reference.
+* `fast` (`skilltransfer.agent.fast`): the same update with hand-written gradients, fastest on
+  the CPU (every option of the reference: double Q, both SVGD spaces, the fine-tuning schedule).
+* `auto`: fast on the CPU, reference elsewhere.
 """
 
 from __future__ import annotations
@@ -16,21 +16,22 @@ __all__ = ["SQLConfig", "make_agent", "resolve_impl"]
 
 
 def resolve_impl(config: SQLConfig, device: str | torch.device = "cpu") -> tuple[str, str]:
-    """(implementation, why) for `config` on `device`; ValueError for impossible asks."""
+    """(implementation, why) for `config` on `device`; ValueError for impossible asks.
+
+    `auto` picks the fast path on the CPU, where its gains are (oneDNN products, NumPy acting),
+    and the reference elsewhere. Both run on any device when asked for; the fast path on CUDA
+    is checked against the reference by `make gpu-check`, not by the CPU test suite.
+    """
     from skilltransfer.agent.common import check_config
-    from skilltransfer.agent.fast.agent import supports
 
     check_config(config)
     if config.impl not in IMPLS:
         raise ValueError(f"agent.impl={config.impl}: valid are {', '.join(IMPLS)}")
-    missing = supports(config, torch.device(device))
-    if config.impl == "fast" and missing:
-        raise ValueError(f"agent.impl=fast does not support {missing}; use reference or auto")
     if config.impl != "auto":
         return config.impl, "asked for"
-    if missing:
-        return "reference", f"auto: the fast path lacks {missing}"
-    return "fast", "auto: the fast path supports this configuration"
+    if torch.device(device).type != "cpu":
+        return "reference", f"auto: on {torch.device(device).type} the reference (autograd)"
+    return "fast", "auto: the fast path on the CPU"
 
 
 def make_agent(

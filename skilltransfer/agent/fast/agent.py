@@ -7,8 +7,8 @@ live in one flat vector that a single Adam step updates (`optim`). Acting on the
 sampler's one-row forward pass in NumPy. Same initial weights, random stream, checkpoint format
 and update as the reference (`tests/test_agent_equivalence.py`), with every option of the
 reference (clipped double Q, both SVGD spaces, both proposals of the soft value, the
-fine-tuning schedule); `supports` names what it lacks (devices other than the CPU), for which
-`agent.impl=auto` picks the reference.
+fine-tuning schedule). It runs on any device; `agent.impl=auto` picks it on the CPU only, where
+its gains are, and `make gpu-check` holds it to the reference on CUDA.
 Why and how fast: docs/performance.md.
 """
 
@@ -37,13 +37,6 @@ from skilltransfer.agent.fast.optim import Adam, FlatParameters
 from skilltransfer.agent.kernel import svgd_direction
 
 
-def supports(config: SQLConfig, device: torch.device) -> str | None:
-    """None if the fast path runs `config` on `device`, else what it lacks (one phrase)."""
-    if device.type != "cpu":
-        return f"device {device.type} (the fast path is CPU-only)"
-    return None
-
-
 class FastSQLAgent:
     """The reference `SQLAgent`'s update with hand-written gradients and flat Adam."""
 
@@ -60,9 +53,6 @@ class FastSQLAgent:
         check_config(config)
         self.obs_dim, self.act_dim, self.config = obs_dim, act_dim, config
         self.device = torch.device(device)
-        missing = supports(config, self.device)
-        if missing:
-            raise ValueError(f"the fast path does not support {missing}; use agent.impl=reference")
         init = init_generator(seed)
         self.q = QNetwork(obs_dim, act_dim, config.hidden)
         self.sampler = Sampler(obs_dim, act_dim, config.hidden)
