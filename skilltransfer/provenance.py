@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import hashlib
 import importlib.metadata
 import platform
 import subprocess
@@ -25,8 +26,10 @@ _GIT_TIMEOUT_S = 5.0
 def provenance() -> dict[str, Any]:
     """Describe the running code: `packages`, `python`, `platform` and `git`.
 
-    `git` is `{"revision": SHA, "dirty": bool}` when the skilltransfer package is imported from
-    a git checkout (dirty: tracked files differ from that revision), else None. The result is
+    `git` is `{"revision": SHA, "dirty": bool, "diff_sha256": HEX}` when the skilltransfer
+    package is imported from a git checkout (dirty: tracked files differ from that revision;
+    diff_sha256: SHA-256 of `git diff HEAD`, so two runs of one modified tree can be told from
+    runs of differently modified ones), else None. The result is
     computed once per process, because the code that is running was fixed when it was imported;
     each call returns a fresh copy that the caller may change.
     """
@@ -61,7 +64,12 @@ def _git_state(package_dir: Path) -> dict[str, Any] | None:
         return None
     # Untracked files are left out: they are mostly outputs, and scanning them can be slow.
     status = _git(package_dir, "status", "--porcelain", "--untracked-files=no")
-    return {"revision": revision, "dirty": None if status is None else bool(status)}
+    diff = _git(package_dir, "diff", "HEAD", "--no-color", "--no-ext-diff")
+    return {
+        "revision": revision,
+        "dirty": None if status is None else bool(status),
+        "diff_sha256": None if diff is None else hashlib.sha256(diff.encode()).hexdigest(),
+    }
 
 
 def _git(cwd: Path, *args: str) -> str | None:
