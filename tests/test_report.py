@@ -22,6 +22,7 @@ from skilltransfer.report.metrics import (
     final,
     iqm,
     jumpstart,
+    learning_auc,
     median_time,
     probability_of_improvement,
     rliable_version,
@@ -49,9 +50,16 @@ def make_run(arm: str, seed: int, returns, steps=STEPS, task: str = "cheetah_run
 
 
 def write_run(
-    folder: Path, arm: str, seed: int, returns, steps=STEPS, task: str = "cheetah_run"
+    folder: Path,
+    arm: str,
+    seed: int,
+    returns,
+    steps=STEPS,
+    task: str = "cheetah_run",
+    **recorded,
 ) -> Path:
-    """A run folder on disk in the training code's format."""
+    """A run folder on disk in the training code's format; `recorded` adds run.json keys, or,
+    as `final_returns`, writes final_eval.json."""
     folder.mkdir(parents=True)
     rows = ["env_steps,return_mean,return_std,episodes"]
     rows += [f"{int(s)},{float(r)!r},1.0,10" for s, r in zip(steps, returns, strict=True)]
@@ -65,6 +73,11 @@ def write_run(
         "provenance": {"git": "abc123"},
         "checkpoint": f"cheetah_run_{arm}_{seed}@v1",
     }
+    final_returns = recorded.pop("final_returns", None)
+    if final_returns is not None:
+        final_eval = {"env_steps": int(steps[-1]), "returns": list(final_returns)}
+        (folder / "final_eval.json").write_text(json.dumps(final_eval))
+    info.update(recorded)
     (folder / "run.json").write_text(json.dumps(info))
     (folder / "config.yaml").write_text(f"seed: {seed}\nlr: 0.0003\n")
     return folder
@@ -93,6 +106,14 @@ def test_auc_is_the_mean_return_over_the_step_span():
     # Rise 0 -> 10 over the first step, then flat: trapezoids (5 + 10) over a span of 2.
     assert auc(np.array([0.0, 1.0, 2.0]), np.array([0.0, 10.0, 10.0])) == pytest.approx(7.5)
     assert auc(np.array([5.0]), np.array([4.0])) == 4.0  # one evaluation: its return
+
+
+def test_learning_auc_leaves_out_the_step_zero_evaluation():
+    steps = np.array([0.0, 10.0, 20.0])
+    assert learning_auc(steps, np.array([-1000.0, 4.0, 6.0])) == pytest.approx(5.0)
+    assert learning_auc(steps, np.array([1000.0, 4.0, 6.0])) == pytest.approx(5.0)
+    assert auc(steps, np.array([0.0, 4.0, 6.0])) == pytest.approx(3.5)  # plain auc keeps it
+    assert learning_auc(np.array([5.0, 15.0]), np.array([2.0, 4.0])) == pytest.approx(3.0)
 
 
 def test_iqm_drops_a_quarter_from_each_end():
@@ -168,14 +189,15 @@ def test_compare_known_answers_on_lines():
     s, t = result["arms"]["scratch"], result["arms"][REF]
     assert s["jumpstart"]["value"] == 0.0 and t["jumpstart"]["value"] == 50.0
     assert s["final"]["value"] == 100.0 and t["iqm"]["value"] == 100.0
-    assert s["auc"]["value"] == pytest.approx(50.0) and t["auc"]["value"] == pytest.approx(75.0)
+    # AUC over steps 10..100 (step 0 left out): the mean of lines 10 -> 100 and 55 -> 100
+    assert s["auc"]["value"] == pytest.approx(55.0) and t["auc"]["value"] == pytest.approx(77.5)
     assert s["time_to_threshold"]["value"] == pytest.approx(90.0)
     assert t["time_to_threshold"]["value"] == pytest.approx(80.0)  # 50 + x / 2 = 90 at x = 80
-    assert t["transfer_ratio"]["value"] == pytest.approx(0.5)  # (75 - 50) / 50
+    assert t["transfer_ratio"]["value"] == pytest.approx(22.5 / 55)  # (77.5 - 55) / 55
     assert t["probability_of_improvement"]["value"] == 0.5  # same final returns
 
     # No seed-to-seed spread: every interval collapses onto its value.
-    assert t["transfer_ratio"]["ci"] == pytest.approx([0.5, 0.5])
+    assert t["transfer_ratio"]["ci"] == pytest.approx([22.5 / 55, 22.5 / 55])
     assert "transfer_ratio" not in s and s["runs"] == [str(r.path) for r in scratch]
 
 
@@ -374,3 +396,118 @@ def test_without_rliable_the_numpy_bootstrap_is_used(monkeypatch):
     assert compare(runs, reps=50)["bootstrap"]["engine"] == "numpy"
     with pytest.raises(UserError, match="rliable does not import"):
         compare(runs, reps=50, engine="rliable")
+
+
+# --- roles, comparisons and one code revision per report -----------------------------------------
+
+CLEAN = {"git": {"revision": "a" * 40, "dirty": False, "diff_sha256": "0" * 64}}
+
+
+def write_roles(root: Path, final_returns: bool = True, **recorded) -> Path:
+    """Three seeds each of scratch, a transferred arm, its frozen skill and a control, whose
+    final evaluations differ by known amounts: transferred - scratch = +1, +2, +3 per seed."""
+    arms = {
+        "scratch": ("scratch", None, 0.0),
+        REF: ("transferred", REF, 0.0),
+        f"frozen:{REF}": ("frozen", REF, 0.0),
+        "uni@v1": ("control", "uni@v1", 0.0),
+    }
+    for arm, (role, source, _) in arms.items():
+        for seed in range(3):
+            level = {"scratch": 10, "transferred": 11 + seed, "frozen": 5, "control": 10}[role]
+            curve = STEPS / 100 * level
+            extra = {"role": role, "source": source, "provenance": CLEAN, **recorded}
+            if final_returns:
+                extra["final_returns"] = [level + 0.5, level - 0.5] * 5  # 10 episodes, mean level
+            write_run(root / arm.replace(":", "_") / f"s{seed}", arm, seed, curve, **extra)
+    return root
+
+
+def test_roles_comparisons_and_the_metrics_contract(tmp_path):
+    paths = build_report([write_roles(tmp_path / "runs")], tmp_path / "out", reps=200)
+    metrics = json.loads(paths["metrics"].read_text())
+    arms = metrics["arms"]
+    assert {arm: entry["role"] for arm, entry in arms.items()} == {
+        "scratch": "scratch",
+        REF: "transferred",
+        f"frozen:{REF}": "frozen",
+        "uni@v1": "control",
+    }
+    final = arms[REF]["final"]
+    assert final["mean"] == final["value"] == pytest.approx(12.0)  # final evaluations 11, 12, 13
+    assert final["median"] == pytest.approx(12.0) and final["sd"] == pytest.approx(1.0)  # ddof=1
+    assert final["iqm"] == pytest.approx(12.0) and len(final["ci"]) == len(final["iqm_ci"]) == 2
+    assert metrics["final_basis"] == "final evaluation (10 episodes per run)"
+    # transferred against scratch, its frozen skill and the control; never control vs scratch
+    pairs = [(c["a"], c["b"], c["metric"]) for c in metrics["comparisons"]]
+    assert pairs == [
+        (a, b, metric)
+        for a, b in [(REF, "scratch"), (REF, f"frozen:{REF}"), (REF, "uni@v1")]
+        for metric in ("final", "auc")
+    ]
+    keys = {"a", "b", "metric", "difference", "ci", "p", "p_holm", "n_a", "n_b"}
+    assert all(keys <= set(c) for c in metrics["comparisons"])
+    vs_scratch = metrics["comparisons"][0]
+    # per-seed differences +1, +2, +3: paired sign-flip p = 2/8; Holm over 6 tests
+    assert vs_scratch["paired"] and vs_scratch["difference"] == pytest.approx(2.0)
+    assert vs_scratch["p"] == pytest.approx(0.25) and vs_scratch["n_a"] == 3
+    # Holm's smallest p is multiplied by the number of comparisons
+    raw = [c["p"] for c in metrics["comparisons"]]
+    adjusted = [c["p_holm"] for c in metrics["comparisons"]]
+    assert min(adjusted) == pytest.approx(min(1.0, 6 * min(raw)))
+    assert all(q >= p for p, q in zip(raw, adjusted, strict=True))
+    # fine-tune gain: AUC (steps 10..100) of lines to 11+s against lines to 5
+    gain = arms[REF]["fine_tune_gain"]
+    assert gain["frozen"] == f"frozen:{REF}" and gain["value"] == pytest.approx(0.55 * 7)
+    markdown = paths["markdown"].read_text()
+    assert "## Comparisons" in markdown and "ddof=1" in markdown and "(frozen, n=3)" in markdown
+    assert "p (Holm)" in paths["html"].read_text()
+
+
+def test_final_falls_back_to_the_curve_when_a_run_has_no_final_evaluation(tmp_path):
+    root = write_roles(tmp_path / "runs")
+    (root / "scratch" / "s0" / "final_eval.json").unlink()
+    metrics = json.loads(build_report([root], tmp_path / "out", reps=50)["metrics"].read_text())
+    assert metrics["final_basis"].startswith("last evaluation of the curve")
+    assert metrics["arms"][REF]["final"]["mean"] == pytest.approx(12.0)  # last point 11, 12, 13
+    assert "last evaluation of the curve" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_unpaired_seed_sets_use_the_two_sample_test(tmp_path):
+    root = tmp_path / "runs"
+    for seed, level in [(0, 1.0), (1, 2.0), (2, 3.0)]:
+        write_run(root / f"s{seed}", "scratch", seed, STEPS * 0 + level, provenance=CLEAN)
+    for seed, level in [(5, 4.0), (6, 5.0), (7, 6.0)]:
+        write_run(root / f"t{seed}", REF, seed, STEPS * 0 + level, provenance=CLEAN)
+    metrics = json.loads(build_report([root], tmp_path / "out", reps=50)["metrics"].read_text())
+    final = metrics["comparisons"][0]
+    assert not final["paired"] and final["p"] == pytest.approx(2 / 20)  # 20 splits of 6 into 3+3
+    assert final["difference"] == pytest.approx(3.0)
+
+
+@pytest.mark.parametrize(
+    ("provenance", "found"),
+    [
+        ({"git": {"revision": "b" * 40, "dirty": False}}, "aaaaaaaaaaaa (9 runs), bbbbbbbbbbbb"),
+        ({"git": {"revision": "a" * 40, "dirty": True, "diff_sha256": "f" * 64}}, "+modified:ff"),
+    ],
+)
+def test_runs_of_another_revision_or_a_modified_tree_are_refused(tmp_path, provenance, found):
+    root = write_roles(tmp_path / "runs")
+    for path in (root / "uni@v1").glob("*/run.json"):  # the control ran other code
+        path.write_text(json.dumps({**json.loads(path.read_text()), "provenance": provenance}))
+    with pytest.raises(UserError, match="allow_mixed=true") as error:
+        build_report([root], tmp_path / "out", reps=50)
+    assert found in str(error.value) and "\n" not in str(error.value)
+    assert not (tmp_path / "out").exists()  # refused before anything is written
+
+    paths = build_report([root], tmp_path / "out", reps=50, allow_mixed=True)
+    assert json.loads(paths["metrics"].read_text())["code"]["mixed"] is True
+    assert "> **Warning:** allow_mixed=true" in paths["markdown"].read_text()
+
+
+def test_one_clean_revision_needs_no_flag(tmp_path):
+    paths = build_report([write_roles(tmp_path / "runs")], tmp_path / "out", reps=50)
+    code = json.loads(paths["metrics"].read_text())["code"]
+    assert code == {"states": {"aaaaaaaaaaaa": 12}, "mixed": False}
+    assert "allow_mixed" not in paths["markdown"].read_text()

@@ -32,14 +32,34 @@ from typing import Any
 
 from skilltransfer.report.metrics import compare
 from skilltransfer.report.plots import arm_label, plot_curves
-from skilltransfer.report.runs import CONFIG_FILE, RUN_FILE, SCRATCH, Run, find_runs, group_by_arm
+from skilltransfer.report.runs import (
+    CONFIG_FILE,
+    FINAL_EVAL_FILE,
+    RUN_FILE,
+    SCRATCH,
+    Run,
+    check_one_revision,
+    find_runs,
+    group_by_arm,
+)
 
 # (key in metrics.json, table label, kind of number, what it is)
 METRICS: list[tuple[str, str, str, str]] = [
     ("jumpstart", "Jumpstart", "return", "mean across seeds of the first evaluation's return"),
-    ("final", "Final", "return", "mean across seeds of the last evaluation's return"),
-    ("auc", "AUC", "return", "mean across seeds of the area under the curve / step span"),
+    ("final", "Final", "return", "mean across seeds of the final return (see its basis above)"),
+    (
+        "auc",
+        "AUC",
+        "return",
+        "mean across seeds of the area under the curve / step span, step-0 evaluation left out",
+    ),
     ("iqm", "IQM final", "return", "interquartile mean of the final returns"),
+    (
+        "fine_tune_gain",
+        "Fine-tune gain",
+        "return",
+        "AUC of the transferred arm minus AUC of the frozen skill (same source), paired by seed",
+    ),
     (
         "time_to_threshold",
         "Time to threshold",
@@ -104,16 +124,23 @@ def build_report(
     reps: int = 2000,
     seed: int = 0,
     engine: str = "auto",
+    allow_mixed: bool = False,
 ) -> dict[str, Path]:
     """Find the runs under `run_dirs`, compute the metrics and write the report into `out_dir`.
+
+    Runs of more than one code revision, or of a modified tree, are refused unless
+    `allow_mixed` (`runs.check_one_revision`); the report then says so in its summary.
 
     `extra` may carry `commands` (list of shell commands that produced the runs), `checkpoints`
     (reference -> detail, or a list of references), `rebuild` (the command that rebuilds this
     report; defaults to `skilltransfer compare-transfer --runs <run_dirs>`) and any other
     settings worth recording. Returns the written paths by name (see `write_report`).
     """
-    runs_by_arm = group_by_arm(find_runs([Path(d) for d in run_dirs]))
+    runs = find_runs([Path(d) for d in run_dirs])
+    code = check_one_revision(runs, allow_mixed)
+    runs_by_arm = group_by_arm(runs)
     metrics = compare(runs_by_arm, threshold=threshold, reps=reps, seed=seed, engine=engine)
+    metrics["code"] = code
     extra = dict(extra or {})
     extra.setdefault(
         "rebuild",
@@ -202,7 +229,7 @@ def copy_configs(
         for run in runs:
             target = configs_dir / _safe_name(arm) / f"seed_{run.seed}"
             target.mkdir(parents=True)
-            for name in (CONFIG_FILE, RUN_FILE):
+            for name in (CONFIG_FILE, RUN_FILE, FINAL_EVAL_FILE):
                 if (run.path / name).is_file():
                     shutil.copyfile(run.path / name, target / name)
             copies[(arm, run.seed)] = target
@@ -259,12 +286,23 @@ def _sections(
     arms = metrics["arms"]
     bootstrap = metrics["bootstrap"]
     threshold = metrics["threshold"]
-    header = ["Metric", *(f"{arm_label(arm)} (n={len(arms[arm]['seeds'])})" for arm in arms)]
+    header = [
+        "Metric",
+        *(f"{arm_label(arm)} ({arms[arm]['role']}, n={len(arms[arm]['seeds'])})" for arm in arms),
+    ]
     rows = [
         [label, *(format_metric(arms[arm].get(key), kind) for arm in arms)]
         for key, label, kind, _ in METRICS
     ]
+    rows[2:2] = [
+        ["Final mean ± sd", *(_mean_sd(arms[arm]["final"]) for arm in arms)],
+        ["Final median", *(format_value(arms[arm]["final"]["median"], "return") for arm in arms)],
+    ]
     definitions = [f"{label}: {what}" for _, label, _, what in METRICS]
+    definitions[2:2] = [
+        "Final mean ± sd: sd is the sample standard deviation across seeds (ddof=1, n - 1)",
+        "Final median: median across seeds of the final return",
+    ]
     summary = (
         f"Task {task}. Threshold {format_value(threshold['value'], 'return')} "
         f"({threshold['rule']}). Values are point estimates with 95% confidence intervals from a "
@@ -297,10 +335,12 @@ def _sections(
         ("p", "Each run's config.yaml and run.json are copied under configs/; see reproduce.json.")
     )
 
-    warning = few_seeds_warning(metrics)
+    summary += f" Final return: {metrics['final_basis']}."
+    warnings = [("warning", w) for w in (_code_warning(metrics), few_seeds_warning(metrics)) if w]
     return [
-        ("Summary", [*([("warning", warning)] if warning else []), ("p", summary)]),
+        ("Summary", [*warnings, ("p", summary)]),
         ("Metrics", [("table", (header, rows, True)), ("list", definitions)]),
+        ("Comparisons", _comparison_blocks(metrics)),
         ("Curves", [("image", "IQM evaluation return per arm with 95% CI band")]),
         (
             "Runs",
@@ -317,6 +357,51 @@ def _sections(
         ),
         ("Reproduce", reproduce),
     ]
+
+
+def _mean_sd(final: dict[str, Any]) -> str:
+    sd = final["sd"]
+    return f"{format_value(final['mean'], 'return')} ± {format_value(sd, 'return')}"
+
+
+def _code_warning(metrics: dict[str, Any]) -> str | None:
+    """The warning for a report that joins runs of several code states (allow_mixed=true)."""
+    code = metrics.get("code") or {}
+    if not code.get("mixed"):
+        return None
+    found = ", ".join(f"{state} ({count} runs)" for state, count in code["states"].items())
+    return (
+        f"allow_mixed=true: these runs come from more than one code revision or from a modified "
+        f"tree ({found}); differences between arms may come from the code, not the transfer."
+    )
+
+
+def _comparison_blocks(metrics: dict[str, Any]) -> list[tuple[str, Any]]:
+    """The comparisons table: each transferred arm against each baseline, with p-values."""
+    found = metrics.get("comparisons") or []
+    if not found:
+        return [("p", "No transferred arm, so no comparisons.")]
+    header = ["Comparison", "Metric", "Difference [95% CI]", "p", "p (Holm)", "n", "Test"]
+    rows = [
+        [
+            f"{arm_label(c['a'])} - {arm_label(c['b'])}",
+            c["metric"],
+            format_metric({"value": c["difference"], "ci": c["ci"]}, "return"),
+            _format_p(c["p"]),
+            _format_p(c["p_holm"]),
+            f"{c['n_a']} / {c['n_b']}" + (" paired" if c["paired"] else ""),
+            c["test"],
+        ]
+        for c in found
+    ]
+    return [
+        ("table", (header, rows, False)),
+        ("p", str(metrics["comparison_rule"]) + "."),
+    ]
+
+
+def _format_p(p: Any) -> str:
+    return "n/a" if p is None or (isinstance(p, float) and math.isnan(p)) else f"{p:.4g}"
 
 
 def _checkpoint_lines(arms: dict[str, Any], given: Any) -> list[str]:

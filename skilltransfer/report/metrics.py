@@ -30,6 +30,7 @@ import numpy as np
 
 from skilltransfer.errors import UserError
 from skilltransfer.report.runs import SCRATCH, Run, align_curves
+from skilltransfer.report.stats import holm, sample_sd, sign_flip_test, two_sample_test
 
 CONFIDENCE = 0.95
 # Default threshold: this fraction of the way from the scratch arm's first-evaluation IQM to its
@@ -65,6 +66,18 @@ def auc(steps: np.ndarray, returns: np.ndarray) -> float:
         return float(returns[0])
     area = np.sum(np.diff(steps) * (returns[1:] + returns[:-1]) / 2)
     return float(area / span)
+
+
+def learning_auc(steps: np.ndarray, returns: np.ndarray) -> float:
+    """`auc` without the evaluation at env step 0, the AUC every report uses.
+
+    At step 0 no arm has learnt anything yet: that point measures the initialisation, which the
+    jumpstart reports on its own. Left in, it would credit a transferred arm twice for where it
+    started. Over the remaining evaluations the trapezoid rule and normalisation are `auc`'s.
+    """
+    steps, returns = np.asarray(steps, float), np.asarray(returns, float)
+    later = steps > 0
+    return auc(steps[later], returns[later]) if later.any() else auc(steps, returns)
 
 
 def time_to_threshold(steps: np.ndarray, returns: np.ndarray, threshold: float) -> float:
@@ -263,17 +276,26 @@ def compare(
     seed: int = 0,
     engine: str = "auto",
 ) -> dict[str, Any]:
-    """Compute every metric per arm with 95% stratified-bootstrap intervals.
+    """Compute every metric per arm with 95% stratified-bootstrap intervals, and the paired
+    comparisons between arms with permutation-test p-values, Holm-corrected.
 
     Curves are first aligned onto the scratch arm's evaluation grid (`align_curves`). Per arm:
 
-    - `jumpstart`, `final`, `auc`: mean across seeds of the per-seed value;
-    - `iqm`: interquartile mean of the per-seed final returns;
+    - `role`: scratch, transferred, frozen or control (see `runs.ROLES`);
+    - `jumpstart`, `auc`: mean across seeds of the per-seed value; the AUC leaves out the
+      step-0 evaluation (`learning_auc`);
+    - `final`: the final returns: `value`/`mean` with the bootstrap `ci` of the mean, `sd` (sample
+      sd, ddof=1), `median`, `iqm` with `iqm_ci`, and `basis` (see `final_returns`);
+    - `iqm`: interquartile mean of the final returns;
     - `time_to_threshold`: median across seeds (see `median_time`); the threshold defaults to
       90% of the way from scratch's first- to its final-evaluation IQM (90% of the final IQM
       when returns start at 0) and is held fixed inside the bootstrap;
-    - transferred arms also get `transfer_ratio` (of the seed-mean AUCs) and
-      `probability_of_improvement` of their final returns over scratch's; both resample both arms.
+    - every arm but scratch also gets `transfer_ratio` (of the seed-mean AUCs) and
+      `probability_of_improvement` of their final returns over scratch's; both resample both
+      arms; a transferred arm with a frozen arm of the same source gets `fine_tune_gain`.
+
+    `comparisons` lists each transferred arm against scratch, its frozen arm and every control,
+    on `final` and `auc` (see `comparisons`).
 
     `engine` is "auto" (rliable if it imports), "rliable" or "numpy". Values may be `inf`
     (never reached) or `nan` (undefined); `document.to_json` writes those as "inf" and null.
@@ -286,9 +308,9 @@ def compare(
     use_rliable = version is not None
 
     grid, curves = align_curves(runs_by_arm)
-    finals = {arm: curve[:, -1] for arm, curve in curves.items()}
+    finals, basis = final_returns(runs_by_arm, curves)
     if threshold is None:
-        start, end = float(iqm(curves[SCRATCH][:, 0])), float(iqm(finals[SCRATCH]))
+        start, end = float(iqm(curves[SCRATCH][:, 0])), float(iqm(curves[SCRATCH][:, -1]))
         threshold = start + THRESHOLD_FRACTION * (end - start)
         rule = (
             f"{THRESHOLD_FRACTION:.0%} of the way from the scratch arm's first to its final "
@@ -296,7 +318,9 @@ def compare(
         )
     else:
         rule = "given"
-    aucs = {arm: np.array([auc(grid, row) for row in curve]) for arm, curve in curves.items()}
+    aucs = {
+        arm: np.array([learning_auc(grid, row) for row in curve]) for arm, curve in curves.items()
+    }
 
     arms: dict[str, Any] = {}
     for arm, curve in curves.items():
@@ -308,6 +332,7 @@ def compare(
             "time_to_threshold": np.array([time_to_threshold(grid, r, threshold) for r in curve]),
         }
         entry: dict[str, Any] = {
+            "role": runs[0].role,
             "runs": [str(run.path) for run in runs],
             "seeds": [run.seed for run in runs],
             "source": runs[0].source,
@@ -317,6 +342,7 @@ def compare(
         entry["iqm"] = _interval(
             iqm, [finals[arm]], reps, seed, arm, "iqm", _rliable_iqm() if use_rliable else None
         )
+        entry["final"].update(_summary(finals[arm]), iqm_ci=entry["iqm"]["ci"], basis=basis)
         entry["time_to_threshold"] = _interval(
             median_time, [scores["time_to_threshold"]], reps, seed, arm, "time_to_threshold"
         )
@@ -341,6 +367,24 @@ def compare(
         entry["per_seed"] = {name: values.tolist() for name, values in scores.items()}
         arms[arm] = entry
 
+    pairs = comparison_pairs(arms)
+    scored = {"final": finals, "auc": aucs}
+    seeds = {arm: entry["seeds"] for arm, entry in arms.items()}
+    found = [
+        compare_two(a, b, metric, scored[metric], seeds, reps, seed)
+        for a, b in pairs
+        for metric in ("final", "auc")
+    ]
+    for comparison, adjusted in zip(found, holm([c["p"] for c in found]), strict=True):
+        comparison["p_holm"] = adjusted
+        if arms[comparison["b"]]["role"] == "frozen" and comparison["metric"] == "auc":
+            arms[comparison["a"]]["fine_tune_gain"] = {
+                "value": comparison["difference"],
+                "ci": comparison["ci"],
+                "p_holm": adjusted,
+                "frozen": comparison["b"],
+            }
+
     return {
         "task": runs_by_arm[SCRATCH][0].task,
         "threshold": {"value": float(threshold), "rule": rule},
@@ -355,8 +399,104 @@ def compare(
                 else "numpy"
             ),
         },
+        "final_basis": basis,
+        "auc_rule": "trapezoid over the evaluations after env step 0, divided by their step span",
         "eval_env_steps": grid.tolist(),
         "arms": arms,
+        "comparisons": found,
+        "comparison_rule": (
+            "difference of means (a - b); paired by seed when both arms ran the same seeds "
+            "(sign-flip permutation test), else unpaired (two-sample permutation test); two-sided; "
+            "p_holm: Holm-corrected over every comparison in this report"
+        ),
+    }
+
+
+def final_returns(
+    runs_by_arm: dict[str, list[Run]], curves: dict[str, np.ndarray]
+) -> tuple[dict[str, np.ndarray], str]:
+    """Each arm's per-seed final returns, and which evaluation they come from.
+
+    The final evaluation (final_eval.json, many episodes of the final policy) when every run of
+    the report has one; otherwise the last point of each curve for all of them, so that no
+    comparison sets one kind of number against the other.
+    """
+    runs = [run for group in runs_by_arm.values() for run in group]
+    if all(run.final_eval is not None for run in runs):
+        episodes = sorted({int(run.final_eval["episodes"]) for run in runs if run.final_eval})
+        counts = "/".join(map(str, episodes))
+        finals = {
+            arm: np.array([float(run.final_eval["return_mean"]) for run in group if run.final_eval])
+            for arm, group in runs_by_arm.items()
+        }
+        return finals, f"final evaluation ({counts} episodes per run)"
+    return (
+        {arm: curve[:, -1] for arm, curve in curves.items()},
+        "last evaluation of the curve (some runs have no final evaluation)",
+    )
+
+
+def _summary(values: np.ndarray) -> dict[str, Any]:
+    """Point summaries of one arm's per-seed values; sd is the sample sd (ddof=1)."""
+    return {
+        "mean": float(np.mean(values)),
+        "sd": sample_sd(values),
+        "median": float(np.median(values)),
+        "iqm": float(iqm(values)),
+        "n": int(len(values)),
+    }
+
+
+def comparison_pairs(arms: dict[str, Any]) -> list[tuple[str, str]]:
+    """(transferred arm, baseline) pairs: scratch, the frozen arm of the same source, each
+    control. Controls and frozen arms are baselines, never compared as treatments."""
+    pairs = []
+    for arm, entry in arms.items():
+        if entry["role"] != "transferred":
+            continue
+        pairs.append((arm, SCRATCH))
+        for other, baseline in arms.items():
+            same_source = baseline["source"] == entry["source"]
+            if (baseline["role"] == "frozen" and same_source) or baseline["role"] == "control":
+                pairs.append((arm, other))
+    return pairs
+
+
+def compare_two(
+    a: str,
+    b: str,
+    metric: str,
+    scores: dict[str, np.ndarray],
+    seeds: dict[str, list[int]],
+    reps: int,
+    seed: int,
+) -> dict[str, Any]:
+    """Arm `a` against arm `b` on one per-seed metric: the difference of means, its 95%
+    bootstrap interval and a two-sided permutation test; paired when the seeds match."""
+    x, y = scores[a], scores[b]
+    rng = _rng(seed, f"{a}\0{b}", metric)
+    paired = sorted(seeds[a]) == sorted(seeds[b])
+    if paired:
+        by_seed = dict(zip(seeds[b], y, strict=True))
+        differences = x - np.array([by_seed[s] for s in seeds[a]])
+        replicates = stratified_bootstrap(mean, [differences], reps, rng)
+        test = sign_flip_test(differences)
+    else:
+        replicates = stratified_bootstrap(lambda u, v: mean(u) - mean(v), [x, y], reps, rng)
+        test = two_sample_test(x, y)
+    low, high = percentile_interval(replicates)
+    return {
+        "a": a,
+        "b": b,
+        "metric": metric,
+        "difference": float(np.mean(x) - np.mean(y)),
+        "ci": [float(low), float(high)],
+        "p": test["p"],
+        "p_holm": math.nan,  # set once every comparison is known
+        "n_a": int(len(x)),
+        "n_b": int(len(y)),
+        "paired": paired,
+        "test": test["method"],
     }
 
 

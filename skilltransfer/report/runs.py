@@ -5,7 +5,11 @@ A run folder (written by the training code) holds:
 - `eval.csv`: header `env_steps,return_mean,return_std,episodes`, one row per evaluation;
 - `run.json`: at least `{"task", "seed", "arm", "source", "config", "provenance"}`, where `arm` is
   `"scratch"` or the source checkpoint reference (e.g. `"cheetah_run_any@v1"`), and, once the run
-  has finished, `"checkpoint"` (the reference of the checkpoint it saved);
+  has finished, `"checkpoint"` (the reference of the checkpoint it saved). `"role"` says what the
+  arm is for (ROLES); folders written before roles existed are `scratch` or `transferred` by arm;
+- `final_eval.json` (optional): `{"env_steps", "episodes", "returns", "return_mean"}`, a fresh
+  evaluation of the final policy over more episodes than the curve's points; a report's final
+  return uses it when every run has one;
 - `config.yaml`: the resolved training config.
 
 Only `eval.csv` and `run.json` are needed to rebuild a report; `config.yaml` is copied into the
@@ -30,6 +34,11 @@ SCRATCH = "scratch"
 EVAL_FILE = "eval.csv"
 RUN_FILE = "run.json"
 CONFIG_FILE = "config.yaml"
+FINAL_EVAL_FILE = "final_eval.json"
+# scratch: the baseline; transferred: fine-tuned from a skill; frozen: the skill evaluated on the
+# task with no update at all; control: fine-tuned from a skill that is not the one under test
+# (e.g. a unimodal skill), compared against like scratch is.
+ROLES = ("scratch", "transferred", "frozen", "control")
 
 
 @dataclass(frozen=True, eq=False)  # eq=False: numpy arrays have no single truth value
@@ -46,6 +55,12 @@ class Run:
     source: str | None
     provenance: dict[str, Any] = field(default_factory=dict)
     checkpoint: str | None = None  # the checkpoint the run saved, once it finished
+    role: str = ""  # one of ROLES; empty: derived from the arm
+    final_eval: dict[str, Any] | None = None  # final_eval.json, when the run wrote one
+
+    def __post_init__(self) -> None:
+        if not self.role:  # frozen dataclass: set once, here
+            object.__setattr__(self, "role", SCRATCH if self.arm == SCRATCH else "transferred")
 
 
 def load_run(path: Path) -> Run:
@@ -66,6 +81,8 @@ def load_run(path: Path) -> Run:
         source=None if info.get("source") is None else str(info["source"]),
         provenance=dict(info.get("provenance") or {}),
         checkpoint=None if info.get("checkpoint") is None else str(info["checkpoint"]),
+        role=str(info.get("role") or ""),
+        final_eval=_read_final_eval(path / FINAL_EVAL_FILE),
     )
 
 
@@ -169,7 +186,62 @@ def _read_run_json(path: Path) -> dict[str, Any]:
         raise UserError(f"{path} lacks {', '.join(missing)}")
     if not isinstance(info["seed"], int) or isinstance(info["seed"], bool):
         raise UserError(f"{path}: seed should be an integer, got {info['seed']!r}")
+    role = info.get("role")
+    if role is not None and role not in ROLES:
+        raise UserError(f"{path}: role {role!r} is none of {', '.join(ROLES)}")
+    if (role == SCRATCH) != (info["arm"] == SCRATCH) and role is not None:
+        raise UserError(f"{path}: role {role!r} does not fit arm {info['arm']!r}")
     return info
+
+
+def _read_final_eval(path: Path) -> dict[str, Any] | None:
+    """final_eval.json if the run wrote one (None if not); refuse one that is malformed."""
+    if not path.is_file():
+        return None
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise UserError(f"cannot read {path}: {error}") from None
+    returns = info.get("returns") if isinstance(info, dict) else None
+    if (
+        not isinstance(returns, list)
+        or not returns
+        or not all(isinstance(r, int | float) and math.isfinite(r) for r in returns)
+    ):
+        raise UserError(f"{path} should hold a non-empty list of finite returns")
+    return {**info, "return_mean": float(np.mean(returns)), "episodes": len(returns)}
+
+
+def code_state(run: Run) -> str:
+    """The code a run was trained with, as one word: `REVISION`, `REVISION+modified:DIGEST`
+    (a tree with uncommitted changes; DIGEST starts the SHA-256 of `git diff HEAD`), or
+    `unknown` (no git checkout recorded)."""
+    git = run.provenance.get("git")
+    if not isinstance(git, dict) or not git.get("revision"):
+        return "unknown"
+    state = str(git["revision"])[:12]
+    if git.get("dirty"):
+        state += f"+modified:{str(git.get('diff_sha256') or 'unknown')[:12]}"
+    return state
+
+
+def check_one_revision(runs: list[Run], allow_mixed: bool) -> dict[str, Any]:
+    """Refuse runs of more than one code state, or of a modified tree, unless `allow_mixed`.
+
+    Returns what a report records: `{"states": {state: count}, "mixed": bool}`, where mixed
+    means more than one state or a modified tree (and was allowed).
+    """
+    states: dict[str, int] = {}
+    for run in runs:
+        states[code_state(run)] = states.get(code_state(run), 0) + 1
+    mixed = len(states) > 1 or any("+modified" in state for state in states)
+    if mixed and not allow_mixed:
+        found = ", ".join(f"{state} ({count} runs)" for state, count in sorted(states.items()))
+        raise UserError(
+            f"runs of more than one code revision or of a modified tree: {found}; one report "
+            "needs one clean revision (pass allow_mixed=true to join them anyway)"
+        )
+    return {"states": dict(sorted(states.items())), "mixed": mixed}
 
 
 def _read_eval_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
