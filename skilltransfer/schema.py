@@ -93,10 +93,21 @@ class FinetuneConfig(TrainCommon):
 
 
 @dataclass
-class CompareJobConfig(FinetuneConfig):
+class CompareRunKeys(FinetuneConfig):
+    """Keys of every run of a compare-transfer sweep, set once on the compare command."""
+
+    final_episodes: int = option(
+        10, "episodes of a fresh evaluation of the final policy (final_eval.json); 0 = none", ge=0
+    )
+
+
+@dataclass
+class CompareJobConfig(CompareRunKeys):
     """One run of a compare-transfer sweep."""
 
-    arm: str = option("scratch", "scratch | a checkpoint reference")
+    arm: str = option(
+        "scratch", "scratch | a checkpoint reference | frozen:REF | control:REF (its role)"
+    )
     jobs: int = option(1, "parallel jobs of the sweep (sets torch threads per job)", ge=1)
 
 
@@ -107,7 +118,7 @@ class ReportSection:
 
 
 @dataclass
-class CompareConfig(FinetuneConfig):
+class CompareConfig(CompareRunKeys):
     seeds: int = option(3, "seeds per arm: seed, seed + 1, ...", ge=1)
     jobs: int = option(0, "parallel runs; 0 = one per core (capped by the number of runs)", ge=0)
     scratch: bool = option(
@@ -117,6 +128,18 @@ class CompareConfig(FinetuneConfig):
         None, "time-to-threshold level; null = 90% of the way to scratch's final IQM"
     )
     report: ReportSection = option(factory=ReportSection)
+    frozen: bool | None = option(
+        None,
+        "also evaluate each --from skill with no update (arm frozen:REF); null = when the "
+        "scratch arm runs too",
+    )
+    controls: list[str] = option(
+        help="skills fine-tuned like --from but reported as controls (e.g. a unimodal skill)",
+        factory=list,
+    )
+    allow_mixed: bool = option(
+        False, "join runs of several code revisions or of a modified tree into one report"
+    )
 
 
 @dataclass

@@ -17,6 +17,9 @@ TINY = [
     "eval.interval=50",
     "eval.episodes=1",
     "train.log_interval=50",
+    "final_episodes=3",
+    # tests run from whatever state the checkout is in; the refusal itself is tested below
+    "allow_mixed=true",
 ]
 
 
@@ -37,26 +40,53 @@ def test_compare_transfer_sweep_report_and_rebuild(pretrained, capfd):
         assert (cmp / name).is_file(), name
     metrics = json.loads((cmp / "metrics.json").read_text())
     assert metrics["task"] == "multigoal_single"
-    assert set(metrics["arms"]) == {"scratch", "base@v1"}
+    # with a scratch arm and a --from, the frozen skill is an arm of its own by default
+    roles = {arm: entry["role"] for arm, entry in metrics["arms"].items()}
+    assert roles == {"scratch": "scratch", "base@v1": "transferred", "frozen:base@v1": "frozen"}
     for arm in metrics["arms"].values():
         assert len(arm["runs"]) == 2
-        for key in ("jumpstart", "final", "auc", "iqm", "time_to_threshold"):
+        for key in ("jumpstart", "auc", "iqm", "time_to_threshold"):
             assert set(arm[key]) == {"value", "ci"}
+        assert {"mean", "sd", "median", "iqm", "ci", "basis"} <= set(arm["final"])
+    assert metrics["final_basis"] == "final evaluation (3 episodes per run)"
     assert "transfer_ratio" in metrics["arms"]["base@v1"]
+    assert "fine_tune_gain" in metrics["arms"]["base@v1"]
+    assert [(c["a"], c["b"]) for c in metrics["comparisons"]] == [
+        ("base@v1", "scratch"),
+        ("base@v1", "scratch"),
+        ("base@v1", "frozen:base@v1"),
+        ("base@v1", "frozen:base@v1"),
+    ]
     # every run used the same budget and evaluation schedule
     runs = [json.loads(p.read_text()) for p in sorted((cmp / "runs").glob("*/run.json"))]
     assert sorted((r["arm"], r["seed"]) for r in runs) == [
         ("base@v1", 0),
         ("base@v1", 1),
+        ("frozen:base@v1", 0),
+        ("frozen:base@v1", 1),
         ("scratch", 0),
         ("scratch", 1),
     ]
     schedules = {tuple(e["env_steps"] for e in r["eval_returns"]) for r in runs}
     assert schedules == {(0, 50, 100)}
     assert {r["config"]["agent"]["reward_scale"] for r in runs} == {0.1}
+    assert len(list((cmp / "runs").glob("*/final_eval.json"))) == 6
+    for path in (cmp / "runs").glob("*/final_eval.json"):
+        final_eval = json.loads(path.read_text())
+        assert final_eval["episodes"] == 3 and final_eval["env_steps"] == 100
+
+    # The frozen skill never changes: on a deterministic evaluation every point of one seed
+    # is the same policy on the same environment stream as the transferred run's step 0.
+    frozen = {r["seed"]: r for r in runs if r["role"] == "frozen"}
+    tuned = {r["seed"]: r for r in runs if r["role"] == "transferred"}
+    for seed, run in frozen.items():
+        assert "checkpoint" not in run and run["source"] == "base@v1"
+        assert (
+            run["eval_returns"][0]["return_mean"] == tuned[seed]["eval_returns"][0]["return_mean"]
+        )
 
     # checkpoints named by arm and seed; parallel runs' lines labelled with both
-    assert sorted(r["checkpoint"] for r in runs) == [
+    assert sorted(r["checkpoint"] for r in runs if r["role"] != "frozen") == [
         "multigoal_single-from-base-seed0@v1",
         "multigoal_single-from-base-seed1@v1",
         "multigoal_single-scratch-seed0@v1",
@@ -64,15 +94,16 @@ def test_compare_transfer_sweep_report_and_rebuild(pretrained, capfd):
     ]
     err = capfd.readouterr().err
     evals = [line for line in err.splitlines() if "eval at step" in line]
-    assert len(evals) == 12 and all(line.startswith("[") for line in evals), evals
+    assert len(evals) == 18 and all(line.startswith("[") for line in evals), evals
     assert any(line.startswith("[from base@v1 seed 1] eval at step 100") for line in evals)
+    assert any(line.startswith("[frozen base@v1 seed 0] eval at step 50") for line in evals)
     assert "warning: only 2 seeds" in err  # too few seeds for trustworthy intervals, in words
     assert "> **Warning:** only 2 seeds" in (cmp / "report.md").read_text()
 
     # Rebuilt from the runs alone: the same numbers, in a new folder; the original report and
     # its reproduce commands stay as they were, and the new one records both commands.
     live = {p.name: p.read_bytes() for p in cmp.iterdir() if p.is_file()}
-    assert main(["compare-transfer", "--runs", str(cmp / "runs")]) == 0
+    assert main(["compare-transfer", "--runs", str(cmp / "runs"), "allow_mixed=true"]) == 0
     assert {p.name: p.read_bytes() for p in cmp.iterdir() if p.is_file()} == live
     [rebuilt] = cmp.glob("rebuilt_*")
     assert (rebuilt / "metrics.json").read_bytes() == live["metrics.json"]
@@ -80,7 +111,8 @@ def test_compare_transfer_sweep_report_and_rebuild(pretrained, capfd):
     assert commands == [*json.loads(live["reproduce.json"])["commands"], commands[-1]]
     assert commands[-1].startswith("skilltransfer compare-transfer --runs ")
     # hydra.run.dir is honoured, and never an existing report's folder
-    assert main(["compare-transfer", "--runs", str(cmp / "runs"), "hydra.run.dir=again"]) == 0
+    again = ["hydra.run.dir=again", "allow_mixed=true"]
+    assert main(["compare-transfer", "--runs", str(cmp / "runs"), *again]) == 0
     assert (pretrained / "again" / "metrics.json").read_bytes() == live["metrics.json"]
     assert main(["compare-transfer", "--runs", str(cmp / "runs"), f"out={cmp}"]) == 2
     assert "already in use" in capfd.readouterr().err
@@ -100,9 +132,12 @@ def test_a_variant_arm_joins_an_earlier_comparison(pretrained, capsys):
     assert run["checkpoint"] == "multigoal_single-from-base-q_recentre-seed0@v1"
     assert not (variant / "metrics.json").exists()
     both = ["compare-transfer", "--runs", str(pretrained / "plain" / "runs"), str(variant / "runs")]
-    assert main([*both, "out=combined"]) == 0
+    assert main([*both, "out=combined", "allow_mixed=true"]) == 0
     metrics = json.loads((pretrained / "combined" / "metrics.json").read_text())
-    assert set(metrics["arms"]) == {"scratch", "base@v1", "base@v1+q_recentre"}
+    # scratch=false ran no second frozen arm: the first comparison's serves both variants
+    assert set(metrics["arms"]) == {"scratch", "base@v1", "base@v1+q_recentre", "frozen:base@v1"}
+    pairs = {(c["a"], c["b"]) for c in metrics["comparisons"]}
+    assert ("base@v1+q_recentre", "frozen:base@v1") in pairs
 
 
 def test_the_scratch_arm_runs_alone_before_the_skill_exists(pretrained, capsys):
@@ -116,7 +151,7 @@ def test_the_scratch_arm_runs_alone_before_the_skill_exists(pretrained, capsys):
     assert run["arm"] == "scratch" and not (early / "metrics.json").exists()
     assert main([*common, "--from", "base", "scratch=false", "hydra.run.dir=late"]) == 0
     both = ["compare-transfer", "--runs", str(early / "runs"), str(pretrained / "late" / "runs")]
-    assert main([*both, "out=combined"]) == 0
+    assert main([*both, "out=combined", "allow_mixed=true"]) == 0
     metrics = json.loads((pretrained / "combined" / "metrics.json").read_text())
     assert set(metrics["arms"]) == {"scratch", "base@v1"}
 
@@ -146,6 +181,52 @@ def test_compare_transfer_user_errors(pretrained, capsys):
     assert main(["compare-transfer", "--runs", str(pretrained / "pre")]) == 2
     assert "is not a compare-transfer run" in capsys.readouterr().err
     assert not (pretrained / "pre" / "report.md").exists()
+
+
+def test_a_control_skill_is_reported_as_a_control(pretrained):
+    """controls=[REF] fine-tunes REF like a --from, but its arm is a baseline of the comparison
+    (role control), never a treatment; frozen=false leaves out the frozen arm."""
+    assert main(["pretrain", "task=multigoal", "name=uni", "hydra.run.dir=pre2", *TINY[:4]]) == 0
+    argv = ["compare-transfer", "--from", "base", "controls=[base]", "task=multigoal_single"]
+    assert main([*argv, "seeds=1", "hydra.run.dir=twice", *TINY]) == 2  # two roles: refused
+    assert not (pretrained / "twice").exists()
+    argv = ["compare-transfer", "--from", "base", "controls=[uni]", "task=multigoal_single"]
+    assert main([*argv, "seeds=1", "frozen=false", "hydra.run.dir=ctl", *TINY]) == 0
+    metrics = json.loads((pretrained / "ctl" / "metrics.json").read_text())
+    roles = {arm: entry["role"] for arm, entry in metrics["arms"].items()}
+    assert roles == {"scratch": "scratch", "base@v1": "transferred", "uni@v1": "control"}
+    assert {(c["a"], c["b"]) for c in metrics["comparisons"]} == {
+        ("base@v1", "scratch"),
+        ("base@v1", "uni@v1"),
+    }
+
+
+def test_a_modified_checkout_or_mixed_revisions_are_refused(pretrained, capsys, monkeypatch):
+    import skilltransfer.workflows.compare as compare_module
+
+    dirty = {"git": {"revision": "c" * 40, "dirty": True, "diff_sha256": "d" * 64}}
+    monkeypatch.setattr(compare_module, "provenance", lambda: dirty)
+    argv = ["compare-transfer", "--from", "base", "task=multigoal_single", "seeds=1"]
+    tiny = [o for o in TINY if not o.startswith("allow_mixed")]
+    assert main([*argv, "hydra.run.dir=dirty", *tiny]) == 2
+    err = capsys.readouterr().err
+    assert "cccccccccccc+modified:dddddddddddd" in err and "allow_mixed=true" in err
+    assert len(err.strip().splitlines()) == 1 and not (pretrained / "dirty" / "runs").exists()
+
+    # finished runs of two revisions: --runs refuses them unless told to join them
+    assert main([*argv, "hydra.run.dir=mixed", *TINY]) == 0
+    runs = pretrained / "mixed" / "runs"
+    for revision, path in zip("ef", sorted(runs.glob("*/run.json")), strict=False):
+        info = json.loads(path.read_text())
+        info["provenance"]["git"] = {"revision": revision * 40, "dirty": False}
+        path.write_text(json.dumps(info))
+    capsys.readouterr()
+    assert main(["compare-transfer", "--runs", str(runs)]) == 2
+    err = capsys.readouterr().err
+    assert "eeeeeeeeeeee (1 runs)" in err and "ffffffffffff (1 runs)" in err
+    assert len(err.strip().splitlines()) == 1
+    assert main(["compare-transfer", "--runs", str(runs), "out=joined", "allow_mixed=true"]) == 0
+    assert "allow_mixed=true" in (pretrained / "joined" / "report.md").read_text()
 
 
 def test_parallel_runs_label_their_lines(capsys):

@@ -213,10 +213,14 @@ def _read_final_eval(path: Path) -> dict[str, Any] | None:
 
 
 def code_state(run: Run) -> str:
-    """The code a run was trained with, as one word: `REVISION`, `REVISION+modified:DIGEST`
-    (a tree with uncommitted changes; DIGEST starts the SHA-256 of `git diff HEAD`), or
-    `unknown` (no git checkout recorded)."""
-    git = run.provenance.get("git")
+    """The code a run was trained with (`code_state_of` its provenance)."""
+    return code_state_of(run.provenance)
+
+
+def code_state_of(provenance: dict[str, Any]) -> str:
+    """Code as one word: `REVISION`, `REVISION+modified:DIGEST` (a tree with uncommitted
+    changes; DIGEST starts the SHA-256 of `git diff HEAD`), or `unknown` (no git checkout)."""
+    git = provenance.get("git")
     if not isinstance(git, dict) or not git.get("revision"):
         return "unknown"
     state = str(git["revision"])[:12]

@@ -18,6 +18,7 @@ without training; it computes the very same numbers, since both paths call `buil
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import os
@@ -37,14 +38,38 @@ from omegaconf import DictConfig, OmegaConf
 
 from skilltransfer.config import CONF_DIR, load_config, save_config, task_defaults_overrides
 from skilltransfer.errors import UserError
+from skilltransfer.provenance import provenance
 from skilltransfer.registry import WEIGHTS_FILE, Checkpoint
 from skilltransfer.report import build_report, few_seeds_warning, find_runs, group_by_arm
+from skilltransfer.report.runs import code_state_of
 from skilltransfer.workflows.checks import check_run_folder
-from skilltransfer.workflows.finetune import prepare, transfer_variant
-from skilltransfer.workflows.train import split_from, train
+from skilltransfer.workflows.finetune import TRANSFER_PARTS, prepare, transfer_variant
+from skilltransfer.workflows.train import Initialisation, Trainer, split_from, train
 
 # keys of compare-transfer itself, not passed on to the runs
-OWN_KEYS = ("seeds", "jobs", "threshold", "scratch", "report.", "hydra.run.")
+OWN_KEYS = (
+    "seeds",
+    "jobs",
+    "threshold",
+    "scratch",
+    "report.",
+    "hydra.run.",
+    "frozen",
+    "controls",
+    "allow_mixed",
+)
+# sweep values `arm=<prefix>REF`: a skill evaluated without updates, or fine-tuned as a control
+ROLE_PREFIXES = {"frozen:": "frozen", "control:": "control"}
+
+
+def split_role(arm: str) -> tuple[str, str]:
+    """`(role, reference)` of a sweep's arm value: scratch, frozen:REF, control:REF or REF."""
+    if arm == "scratch":
+        return "scratch", ""
+    for prefix, role in ROLE_PREFIXES.items():
+        if arm.startswith(prefix):
+            return role, arm[len(prefix) :]
+    return "transferred", arm
 
 
 def run_job(cfg: DictConfig) -> str:
@@ -56,17 +81,43 @@ def run_job(cfg: DictConfig) -> str:
     """
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     save_config(cfg, run_dir)
-    label = "scratch" if cfg.arm == "scratch" else f"from {cfg.arm}"
+    role, ref = split_role(cfg.arm)
+    label = {"scratch": "scratch", "frozen": f"frozen {ref}"}.get(role, f"from {ref}")
     with prefixed_stderr(f"[{label} seed {cfg.seed}] "):
-        if cfg.arm == "scratch":
+        if role == "scratch":
             name = cfg.name or f"{cfg.task}-scratch-seed{cfg.seed}"
-            return train(cfg, run_dir, name=name, arm="scratch").ref
-        init = prepare(cfg.arm, cfg, overrides=[])
-        source, variant = init.reference, transfer_variant(cfg)
+            return train(cfg, run_dir, name=name, arm="scratch", role=role).ref
+        init = prepare(ref, cfg, overrides=[])
+        source = init.reference
+        if role == "frozen":
+            return run_frozen(cfg, run_dir, init)
+        variant = transfer_variant(cfg)
         arm = "+".join([arm_label(init.checkpoint, source), *variant])  # cheetah-any@v1+q_recentre
         tag = "".join("-" + word.replace("=", "") for word in variant)
         name = cfg.name or f"{cfg.task}-from-{init.checkpoint.name}{tag}-seed{cfg.seed}"
-        return train(cfg, run_dir, name=name, arm=arm, init=init, parent=source).ref
+        return train(cfg, run_dir, name=name, arm=arm, init=init, parent=source, role=role).ref
+
+
+def run_frozen(cfg: DictConfig, run_dir: Path, init: Initialisation) -> str:
+    """The whole skill (whatever `transfer` says a fine-tune copies), evaluated on the task
+    with no update; it saves no checkpoint, so the run folder is its only output."""
+    init = dataclasses.replace(init, parts=TRANSFER_PARTS["all"])
+    arm = "frozen:" + arm_label(init.checkpoint, init.reference)  # the variant never applies
+    trainer = Trainer(
+        cfg,
+        run_dir,
+        name="",
+        arm=arm,
+        init=init,
+        resume=False,
+        parent=init.reference,
+        role="frozen",
+    )
+    try:
+        trainer.run_frozen()
+    finally:
+        trainer.close()
+    return str(run_dir)
 
 
 def arm_label(checkpoint: Checkpoint, reference: str) -> str:
@@ -133,7 +184,18 @@ def main(argv: list[str]) -> int:
         raise UserError(f"seeds={cfg.seeds}: need at least one seed per arm")
     # Check every source against the task before anything trains; record exact versions.
     sources = [prepare(ref, cfg.copy(), overrides).reference for ref in refs]
-    arms = ["scratch", *sources] if cfg.scratch else sources
+    controls = [prepare(ref, cfg.copy(), overrides).reference for ref in cfg.controls]
+    both = sorted(set(sources) & set(controls))
+    if both:
+        raise UserError(f"{both[0]} is both a --from and in controls; give each skill one role")
+    _check_clean_code(cfg.allow_mixed)
+    frozen = cfg.scratch and bool(sources) if cfg.frozen is None else cfg.frozen
+    arms = [
+        *(["scratch"] if cfg.scratch else []),
+        *sources,
+        *(f"frozen:{source}" for source in sources if frozen),
+        *(f"control:{control}" for control in controls),
+    ]
     runs = len(arms) * cfg.seeds
     jobs = cfg.jobs or min(os.cpu_count() or 1, runs)
     seeds = [cfg.seed + i for i in range(cfg.seeds)]
@@ -173,10 +235,22 @@ def main(argv: list[str]) -> int:
         extra={"commands": [command], "checkpoints": sources, "sweep": sweep},
         reps=cfg.report.reps,
         seed=cfg.report.seed,
+        allow_mixed=cfg.allow_mixed,
     )
     print(f"report: {paths['markdown']} (also {paths['html'].name}, {paths['metrics'].name})")
     _warn_few_seeds(paths)
     return 0
+
+
+def _check_clean_code(allow_mixed: bool) -> None:
+    """Refuse, before anything trains, to run a comparison from a modified tree: its report
+    would be refused at the end (runs.check_one_revision)."""
+    state = code_state_of(provenance())
+    if "+modified" in state and not allow_mixed:
+        raise UserError(
+            f"the skilltransfer checkout is modified ({state}); commit first so that the "
+            "report names one revision, or pass allow_mixed=true"
+        )
 
 
 def _warn_few_seeds(paths: dict[str, Path]) -> None:
@@ -201,7 +275,8 @@ def multirun(overrides: list[str]) -> list:
 
 
 def rebuild(argv: list[str]) -> int:
-    """`--runs DIR [DIR ...] [threshold=X] [out=OUT | hydra.run.dir=OUT]`: the report, no training.
+    """`--runs DIR [DIR ...] [threshold=X] [out=OUT | hydra.run.dir=OUT] [allow_mixed=true]`:
+    the report, no training.
 
     The original report stays as it is; the rebuilt one records its commands and this one.
     """
@@ -214,9 +289,14 @@ def rebuild(argv: list[str]) -> int:
     if not dirs:
         raise UserError("--runs needs at least one run folder")
     values = OmegaConf.from_dotlist([o for o in options if "=" in o])
-    unknown = set(values) - {"threshold", "hydra", "out"}
+    unknown = set(values) - {"threshold", "hydra", "out", "allow_mixed"}
     if unknown or any("=" not in o for o in options):
-        raise UserError(f"with --runs only threshold=X and out=DIR apply; got {options}")
+        raise UserError(
+            f"with --runs only threshold=X, out=DIR and allow_mixed=true apply; got {options}"
+        )
+    allow_mixed = values.get("allow_mixed", False)
+    if not isinstance(allow_mixed, bool):
+        raise UserError(f"allow_mixed={allow_mixed}: use true or false")
     _check_compare_runs(dirs)
     # The compare folder that holds runs/: its report is never rewritten; the new one goes to
     # out=DIR / hydra.run.dir=DIR, or to a fresh folder beside it.
@@ -237,7 +317,9 @@ def rebuild(argv: list[str]) -> int:
         *extra.get("commands", []),
         shlex.join(["skilltransfer", "compare-transfer", *argv]),
     ]
-    paths = build_report(dirs, out, threshold=values.get("threshold"), extra=extra)
+    paths = build_report(
+        dirs, out, threshold=values.get("threshold"), extra=extra, allow_mixed=allow_mixed
+    )
     print(f"report: {paths['markdown']}")
     _warn_few_seeds(paths)
     return 0

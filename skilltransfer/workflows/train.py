@@ -144,6 +144,7 @@ def train(
     init: Initialisation | None = None,
     resume: bool = False,
     parent: str | None = None,
+    role: str | None = None,
 ) -> Checkpoint:
     """Train on `cfg.task` for `cfg.steps` env steps; save to the registry as `name`.
 
@@ -152,7 +153,9 @@ def train(
     KeyboardInterrupt.
     """
     check_can_save(Registry(getattr(cfg, "registry", None)), name)
-    trainer = Trainer(cfg, run_dir, name=name, arm=arm, init=init, resume=resume, parent=parent)
+    trainer = Trainer(
+        cfg, run_dir, name=name, arm=arm, init=init, resume=resume, parent=parent, role=role
+    )
     try:
         checkpoint = trainer.run()
     except NonFiniteError as error:
@@ -176,6 +179,7 @@ class Trainer:
         init: Initialisation | None,
         resume: bool,
         parent: str | None,
+        role: str | None = None,
     ) -> None:
         cfg = typed = to_typed(cfg)  # once: the loop reads plain attributes
         self.cfg, self.run_dir, self.name, self.parent = typed, run_dir, name, parent
@@ -192,7 +196,8 @@ class Trainer:
         except ValueError as error:
             raise UserError(str(error)) from None
         self.agent = make_agent(self.flatten.dim, act_dim, self.agent_cfg, cfg.seed, device)
-        capacity = min(cfg.train.replay_size, max(cfg.steps, 1))
+        # a frozen run never steps the training env: no replay to allocate
+        capacity = 1 if role == "frozen" else min(cfg.train.replay_size, max(cfg.steps, 1))
         self.buffer = ReplayBuffer(capacity, self.flatten.dim, act_dim, cfg.seed, device)
         self.registry = Registry(cfg.registry)
         self.config_dict = dataclasses.asdict(typed)
@@ -208,6 +213,8 @@ class Trainer:
         self.min_replay, self.updates_per_step = cfg.train.min_replay, cfg.train.updates_per_step
         self.log_interval, self.save_interval = cfg.train.log_interval, cfg.train.save_interval
         self.eval_interval = cfg.eval.interval
+        # compare-transfer: a fresh evaluation of the final policy, more episodes than a point
+        self.final_episodes = int(getattr(cfg, "final_episodes", 0))
 
         self.env_steps, self.episodes, self.version = 0, 0, None
         self.eval_history: list[dict] = []
@@ -236,6 +243,8 @@ class Trainer:
             "agent_impl": {"impl": self.impl, "why": impl_reason},
             "provenance": provenance(),
         }
+        if role is not None:  # compare-transfer's runs say what their arm is for
+            self.run_info["role"] = role
         _write_json(run_dir / "run.json", self.run_info)
         rollout_meta = {
             "task": cfg.task,
@@ -282,7 +291,22 @@ class Trainer:
                 raise KeyboardInterrupt
             self.close_window()
             self.evaluate()
+            self.final_evaluation()
             return self.save(final=True)
+
+    def run_frozen(self) -> None:
+        """The loaded policy, never updated, evaluated where a training run would evaluate
+        (step 0, every `eval.interval` steps, the end) and then as a final evaluation: the
+        same evaluation environment, episode count and episode order as a trained arm's."""
+        points = [*range(0, self.total_steps, self.eval_interval), self.total_steps]
+        for step in points:
+            self.env_steps = step
+            self.log.advance(step)
+            self.evaluate()
+        self.final_evaluation()
+        self.run_info["eval_returns"] = self.eval_history
+        _write_json(self.run_dir / "run.json", self.run_info)
+        self.log.write(f"frozen: evaluated at {len(points)} points; run folder {self.run_dir}")
 
     def train_until(self, stop: StopSignals) -> None:
         """Step until the budget is spent or a stop signal arrives."""
@@ -359,11 +383,12 @@ class Trainer:
         return self.train_recorder
 
     # Evaluation, logging, saving ----------------------------------------------------------
-    def evaluate(self) -> None:
-        cfg = self.cfg
-        deterministic = bool(cfg.eval.deterministic)
-        first = len(self.eval_history) * cfg.eval.episodes  # unique episode numbers
-        episodes = [
+    def evaluation_episodes(self, count: int) -> list:
+        """`count` episodes of the current policy on the evaluation environment (logged as
+        evaluation rollouts, numbered on from the previous ones)."""
+        deterministic = bool(self.cfg.eval.deterministic)
+        first = len(self.eval_history) * self.cfg.eval.episodes  # unique episode numbers
+        return [
             run_episode(
                 self.eval_env,
                 self.flatten,
@@ -372,8 +397,30 @@ class Trainer:
                 episode=first + i,
                 tag="eval",
             )
-            for i in range(cfg.eval.episodes)
+            for i in range(count)
         ]
+
+    def final_evaluation(self) -> None:
+        """`final_episodes` fresh episodes of the final policy, into final_eval.json: the final
+        return a report uses, from more episodes than one point of the curve."""
+        if self.final_episodes <= 0:
+            return
+        returns = [e.return_ for e in self.evaluation_episodes(self.final_episodes)]
+        result = {
+            "env_steps": self.env_steps,
+            "episodes": len(returns),
+            "returns": returns,
+            "return_mean": float(np.mean(returns)),
+            "deterministic": bool(self.cfg.eval.deterministic),
+        }
+        _write_json(self.run_dir / "final_eval.json", result)
+        self.log.write(
+            f"final evaluation: mean return {result['return_mean']:.4g} over {len(returns)} "
+            "episodes"
+        )
+
+    def evaluate(self) -> None:
+        episodes = self.evaluation_episodes(self.cfg.eval.episodes)
         returns = [episode.return_ for episode in episodes]
         row = {
             "env_steps": self.env_steps,
