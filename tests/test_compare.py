@@ -191,7 +191,9 @@ def test_a_control_skill_is_reported_as_a_control(pretrained):
     assert main([*argv, "seeds=1", "hydra.run.dir=twice", *TINY]) == 2  # two roles: refused
     assert not (pretrained / "twice").exists()
     argv = ["compare-transfer", "--from", "base", "controls=[uni]", "task=multigoal_single"]
-    assert main([*argv, "seeds=1", "frozen=false", "hydra.run.dir=ctl", *TINY]) == 0
+    # an absolute registry: parallel workers reused from an earlier test keep that test's cwd
+    registry = f"registry={pretrained / 'checkpoints'}"
+    assert main([*argv, "seeds=1", "frozen=false", "hydra.run.dir=ctl", registry, *TINY]) == 0
     metrics = json.loads((pretrained / "ctl" / "metrics.json").read_text())
     roles = {arm: entry["role"] for arm, entry in metrics["arms"].items()}
     assert roles == {"scratch": "scratch", "base@v1": "transferred", "uni@v1": "control"}
