@@ -23,7 +23,7 @@ from hostile_support import Outside, assert_one_line_error, cli_in_child, run_cl
 from mcap.data_stream import RecordBuilder
 from mcap.reader import make_reader
 from mcap.records import Chunk, DataEnd, Footer, Header
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
 from skilltransfer.errors import UserError
 from skilltransfer.rollouts import MAX_CHUNK_BYTES, RolloutLogger, format, read_rollouts, writer
@@ -364,3 +364,88 @@ def test_a_real_write_error_while_logging_is_one_line(tmp_path, outside):
     assert done.stdout.startswith("UserError") and "File too large" in done.stdout, done
     assert len(done.stdout.strip().splitlines()) == 1
     assert list((tmp_path / "logs").iterdir()) == []  # no half-written file is left
+
+
+# ------------------------------------------------------- second round (issue 27): totals, mixes
+
+
+MANY_CHUNKS_CHILD = """
+import json, resource, sys, time
+from skilltransfer.rollouts import info
+start = time.perf_counter()
+summary = info(sys.argv[1])[0]
+print(json.dumps({"notes": summary["notes"], "damaged": summary["damaged"],
+                  "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "seconds": time.perf_counter() - start}))
+"""
+
+
+def test_many_small_chunks_cannot_add_up_to_a_bomb(tmp_path, cheetah_file, outside):
+    """Each chunk is under the per-chunk limit; together they inflate far beyond the file."""
+    metadata, messages = messages_of(cheetah_file)
+    step = next(data for topic, data in messages if topic == "/rollout/step")
+    bomb = tmp_path / "many.mcap"
+    with open(bomb, "wb") as stream:
+        out = Writer(  # no message index: the file holds little but its compressed chunks
+            stream, compression=CompressionType.ZSTD, chunk_size=8 << 20, index_types=IndexType.NONE
+        )
+        out.start()
+        out.add_metadata("skilltransfer.run", metadata)
+        schema = out.register_schema("/rollout/step", "jsonschema", b"{}")
+        channel = out.register_channel("/rollout/step", "json", schema)
+        for number in range((96 << 20) // len(step)):  # 96 MiB of valid step messages
+            out.add_message(channel, number, step, number)
+        out.finish()
+    assert bomb.stat().st_size < 1 << 20
+    done = subprocess.run(
+        [sys.executable, "-c", MANY_CHUNKS_CHILD, str(bomb)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    assert result["damaged"] and "inflate beyond the limit" in " ".join(result["notes"])
+    assert result["seconds"] < 20 and result["peak_mb"] < 1000
+
+
+def test_a_folder_of_two_tasks_is_refused_naming_them(tmp_path, outside, capsys):
+    pytest.importorskip("imageio_ffmpeg")
+    files = log_cheetah(tmp_path / "logs", episodes=2)
+    metadata, messages = messages_of(files[1])
+    metadata["task"] = json.dumps("walker_walk")
+    files[1].unlink()
+    write_mcap(tmp_path / "logs" / "rollout_eval_000001.mcap", metadata, messages)
+    video = tmp_path / "out.mp4"
+    for command in (["verify"], ["replay", "--video", str(video)]):
+        code, _, err = run_cli(capsys, "rollouts", command[0], str(tmp_path / "logs"), *command[1:])
+        assert_one_line_error(code, err, "more than one task", "'walker_walk'", "'cheetah_run'")
+    assert not video.exists()
+
+
+def test_non_finite_physics_states_are_damage_in_one_line(tmp_path, cheetah_file, outside, capsys):
+    pytest.importorskip("imageio_ffmpeg")
+    metadata, messages = messages_of(cheetah_file)
+    diverged = mutate_physics(lambda m: {**m, "qvel": [None] * len(m["qvel"])})(list(messages))
+    forged = write_mcap(tmp_path / "diverged.mcap", metadata, diverged)
+    code, _, err = run_cli(capsys, "rollouts", "verify", str(forged))
+    assert_one_line_error(code, err, "non-finite physics states", "episode 0")
+    video = tmp_path / "out.mp4"
+    code, _, err = run_cli(capsys, "rollouts", "replay", str(forged), "--video", str(video))
+    assert_one_line_error(code, err, "non-finite physics states")
+    assert not video.exists()
+
+
+def test_json_output_is_strict_json_with_null_for_nan(tmp_path, cheetah_file, outside, capsys):
+    metadata, messages = messages_of(cheetah_file)
+    forged = write_mcap(
+        tmp_path / "nan.mcap",
+        metadata,
+        mutate_summary(lambda m: {**m, "return": None})(list(messages)),  # the writer's NaN
+    )
+    code, out, _ = run_cli(capsys, "rollouts", "info", str(forged), "--json")
+
+    def refuse(constant):
+        raise AssertionError(f"{constant} is not JSON")
+
+    assert code == 0
+    [summary] = json.loads(out, parse_constant=refuse)
+    assert summary["returns"] == [None]

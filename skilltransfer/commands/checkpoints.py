@@ -22,6 +22,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+from skilltransfer import jsontext
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry
 
@@ -103,7 +104,7 @@ def _hydra_style_registry(argv: Sequence[str]) -> list[str]:
 def _list(registry: Registry, args: argparse.Namespace) -> int:
     checkpoints = registry.list()
     if args.json:
-        print(json.dumps([_summary(c) for c in checkpoints], indent=2))
+        print(jsontext.dumps([_summary(c) for c in checkpoints]))
         return 0
     if not checkpoints:
         print(f"no checkpoints in {registry.root}")
@@ -142,7 +143,7 @@ def _note_unindexed(registry: Registry) -> None:
 def _show(registry: Registry, args: argparse.Namespace) -> int:
     checkpoint = registry.resolve(args.ref)
     if args.json:
-        print(json.dumps(checkpoint.metadata, indent=2, ensure_ascii=False))
+        print(jsontext.dumps(checkpoint.metadata, ensure_ascii=False))
         return 0
     print(checkpoint.ref)
     for line in _describe(checkpoint.metadata, indent=1):
@@ -209,7 +210,7 @@ def _lineage(registry: Registry, args: argparse.Namespace) -> int:
         ]
         if missing:
             entries.append({"ref": missing, "problem": cut})
-        print(json.dumps(entries, indent=2))
+        print(jsontext.dumps(entries))
         return 0
     print(f"{chain[0].ref} and the checkpoints it comes from (each line's parent below it):")
     for depth, checkpoint in enumerate(chain):

@@ -13,10 +13,9 @@ top-level CLI prints as one line with exit status 2.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
-from skilltransfer import rollouts
+from skilltransfer import jsontext, rollouts
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -95,7 +94,7 @@ def main(argv: list[str]) -> int:
     if args.command == "info":
         summaries = rollouts.info(args.paths)
         if args.json:
-            print(json.dumps(summaries, indent=2))
+            print(jsontext.dumps(summaries))
         else:
             for summary in summaries:
                 _print_info(summary)

@@ -24,6 +24,7 @@ import os
 from importlib import metadata
 from pathlib import Path
 
+from skilltransfer import jsontext
 from skilltransfer.errors import suggest
 
 TABLE = Path(__file__).with_name("tasks_table.json")
@@ -140,7 +141,7 @@ def main(argv: list[str]) -> int:
 
     rows = select(all_rows(), args.names, args.family)
     if args.json:
-        print(json.dumps(rows, indent=2))
+        print(jsontext.dumps(rows))
     else:
         print(format_table(rows))
         print(f"\n{FAMILY_NOTE}")

@@ -34,6 +34,16 @@ from skilltransfer.rollouts.format import (
 # The writer's chunks are ~1 MiB (CHUNK_SIZE, plus one message); anything far larger is not
 # one of ours and is refused rather than inflated into memory.
 MAX_CHUNK_BYTES = 64 << 20
+# Many small chunks can add up where one cannot: a file's chunks together may inflate to at
+# most INFLATION_SLACK + MAX_INFLATION x its size (the writer's zstd JSON inflates ~3x, and its
+# chunks are ~1 MiB), so memory and time stay proportional to the file, not to what it claims.
+MAX_INFLATION = 50
+INFLATION_SLACK = 8 << 20
+
+
+def inflation_budget(file_size: int) -> int:
+    """The most bytes a file of `file_size` bytes may inflate to, all chunks together."""
+    return INFLATION_SLACK + MAX_INFLATION * file_size
 
 # Exceptions a damaged or cut-off MCAP stream raises while being read record by record: the
 # mcap package's own, short reads that fail to unpack, bad zstd frames, CRC and UTF-8 errors.
@@ -214,8 +224,15 @@ def _records(stream: BinaryIO, size: int) -> Iterator[Any]:
     # No record can be longer than the file: a length read from a cut-off tail must not make
     # the reader allocate gigabytes before it finds out.
     reader = StreamReader(stream, validate_crcs=True, record_size_limit=size, emit_chunks=True)
+    budget = inflation_budget(size)
     for record in reader.records:
         if isinstance(record, Chunk):
+            budget -= record.uncompressed_size  # checked against the data by _inflated
+            if budget < 0:
+                raise _Damage(
+                    f"its chunks inflate beyond the limit of {inflation_budget(size)} bytes "
+                    f"({MAX_INFLATION}x the file's size + {INFLATION_SLACK}): not a rollout"
+                )
             yield from breakup_chunk(_inflated(record), validate_crc=True)
         else:
             yield record
@@ -290,12 +307,19 @@ def read_rollouts(path: str | Path) -> tuple[list[Episode], dict, list[str]]:
     return episodes, metadata, notes
 
 
-def read_checked(path: str | Path) -> tuple[list[Episode], dict, list[str], list[Path]]:
-    """As `read_rollouts`, plus the files that are damaged (cut off, bad bytes, incomplete)."""
+def read_checked(
+    path: str | Path, one_run: bool = False
+) -> tuple[list[Episode], dict, list[str], list[Path]]:
+    """As `read_rollouts`, plus the files that are damaged (cut off, bad bytes, incomplete).
+
+    `one_run`: the files must all name one task and one model (replay and verify rebuild a
+    single environment from the first file's metadata); otherwise a UserError names them.
+    """
     episodes: list[Episode] = []
     metadata: dict = {}
     notes: list[str] = []
     damaged: list[Path] = []
+    kinds: dict[str, list[str]] = {}
     for file in _rollout_files(path):
         contents = _read_file(file)
         episodes += contents.episodes
@@ -303,6 +327,17 @@ def read_checked(path: str | Path) -> tuple[list[Episode], dict, list[str], list
         notes += contents.notes
         if contents.damaged:
             damaged.append(file)
+        if contents.metadata:
+            kind = json.dumps([contents.metadata.get(k) for k in ("task", "model")], default=str)
+            kinds.setdefault(kind, []).append(file.name)
+    if one_run and len(kinds) > 1:
+        groups = "; ".join(
+            f"task {json.loads(kind)[0]!r}: {', '.join(names[:3])}"
+            + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+            for kind, names in kinds.items()
+        )
+        raise UserError(f"{path} holds rollouts of more than one task or model ({groups}); "
+                        "replay or verify one run's files at a time")  # fmt: skip
     return episodes, metadata, notes, damaged
 
 

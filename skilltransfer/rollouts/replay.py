@@ -41,7 +41,7 @@ def _env_for(metadata: dict, env_factory: Callable[[], Any] | None, path: Any) -
 def _episodes_with_physics(
     path: Any, episode: int | None = None
 ) -> tuple[list[Episode], dict, list[Path]]:
-    episodes, metadata, _, damaged = read_checked(path)
+    episodes, metadata, _, damaged = read_checked(path, one_run=True)
     if episode is not None:
         chosen = [e for e in episodes if e.episode == episode]
         if not chosen:
@@ -53,7 +53,23 @@ def _episodes_with_physics(
         raise UserError(
             f"{path} has no {PHYSICS_TOPIC} messages: replay needs a MuJoCo task's states"
         )
+    diverged = {e.episode: step for e in episodes if (step := _first_non_finite(e)) is not None}
+    if diverged:
+        shown = ", ".join(f"episode {n} from step {step}" for n, step in list(diverged.items())[:3])
+        raise UserError(
+            f"{path} holds non-finite physics states ({shown}): the run diverged there, so "
+            "those states cannot be replayed; the file is damaged for replay"
+            + ("" if len(diverged) == len(episodes) else " (replay --episode N takes a clean one)")
+        )
     return episodes, metadata, damaged
+
+
+def _first_non_finite(episode: Episode) -> int | None:
+    """The first step whose logged physics state holds a NaN or an infinity, or None."""
+    for message in episode.physics:
+        if not np.isfinite(join_state(message)).all():
+            return int(message["step"])
+    return None
 
 
 def _check_model(physics: Any, metadata: dict, path: Any) -> None:

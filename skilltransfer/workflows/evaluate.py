@@ -11,12 +11,12 @@ is a short text summary, or with `--json` the summary as one JSON object and not
 
 from __future__ import annotations
 
-import json
 from collections import Counter
 
 import numpy as np
 from omegaconf import OmegaConf
 
+from skilltransfer import jsontext
 from skilltransfer.config import load_config, save_config
 from skilltransfer.envs import ObservationFlattener, make_env
 from skilltransfer.episodes import run_episode
@@ -111,7 +111,7 @@ def main(argv: list[str]) -> int:
     write_json(run_dir / "summary.json", summary)
     write_json(run_dir / "run.json", {**run_info, "summary": summary})
     if as_json:
-        print(json.dumps(summary))
+        print(jsontext.dumps(summary, indent=None))
         return 0
     kind = "deterministic" if cfg.deterministic else "stochastic"
     print(
