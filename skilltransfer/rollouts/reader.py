@@ -45,6 +45,7 @@ def inflation_budget(file_size: int) -> int:
     """The most bytes a file of `file_size` bytes may inflate to, all chunks together."""
     return INFLATION_SLACK + MAX_INFLATION * file_size
 
+
 # Exceptions a damaged or cut-off MCAP stream raises while being read record by record: the
 # mcap package's own, short reads that fail to unpack, bad zstd frames, CRC and UTF-8 errors.
 _DAMAGE = (McapError, ValueError, struct.error, EOFError, zstandard.ZstdError, MemoryError)
