@@ -1,6 +1,5 @@
 """examples/ run as a user would run them: from an empty folder, and from a fresh clone."""
 
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -37,25 +36,9 @@ def test_example_runs_from_an_empty_folder(tmp_path):
 
 
 @pytest.mark.slow
-def test_example_runs_from_a_fresh_clone(tmp_path):
+def test_example_runs_from_a_fresh_clone(tmp_path, fresh_clone):
     """The committed example against the committed code of a fresh clone (not this tree)."""
-    if shutil.which("git") is None or not (REPO / ".git").exists():
-        pytest.skip("not a git checkout")
-    clone = tmp_path / "clone"
-    subprocess.run(["git", "clone", "-q", str(REPO), str(clone)], check=True, timeout=120)
-    # A bare interpreter that sees the clone and this environment's dependencies, but not the
-    # editable install of this tree (its finder lives in a .pth that a plain path does not run).
-    venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
-    deps = next(p for p in map(Path, sys.path) if p.name == "site-packages" and p.is_dir())
-    site = next((venv / "lib").glob("python*/site-packages"))
-    (site / "clone.pth").write_text(f"{clone}\n{deps}\n")
-    python = str(venv / "bin" / "python")
-    where = subprocess.run(
-        [python, "-c", "import skilltransfer; print(skilltransfer.__file__)"],
-        cwd=tmp_path, capture_output=True, text=True, check=True,
-    ).stdout  # fmt: skip
-    assert where.startswith(str(clone)), where  # the clone's package, not this tree's
+    clone, python = fresh_clone
     done = subprocess.run(
         [python, EXAMPLE, "--steps", "200", "--workdir", str(tmp_path / "work")],
         cwd=clone, capture_output=True, text=True, timeout=300,

@@ -1,4 +1,4 @@
-"""The registry's three writes: add a version, replace one, remove one.
+"""The registry's writes: add a version, replace one, remove one, adopt folders it lacks.
 
 Each runs in one index write transaction (`Index.write`): the folder is renamed into (or out
 of) place and the index row changed while the lock is held, and a transaction that does not
@@ -136,6 +136,32 @@ def remove_version(index: Index, internal: Internal, name: str, version: int) ->
             final.parent.rmdir()
     if trash is not None:
         delete(trash)
+
+
+def adopt_folders(
+    index: Index, internal: Internal, rows_for: Callable[[set[tuple[str, int]]], list[Row]]
+) -> list[Row]:
+    """Index folders already in place that the index lacks (a checkout's shipped skills).
+
+    `rows_for(known)` picks them, given the (name, version) pairs indexed, under the write
+    lock: a save between its rename and its commit holds that lock, so its folder is either
+    committed (known) or renamed back out of place (gone) by the time it is looked at.
+    """
+    with index.connect(create=True) as conn, index.write(_open(conn)) as tx:
+        assert conn is not None
+        rows = rows_for({(row.name, row.version) for row in index.fetch_all(conn)})
+        for row in rows:
+            tx.execute(
+                "INSERT INTO checkpoints (name, version, revision, metadata, metadata_sha256)"
+                " VALUES (?, ?, 1, ?, ?)",
+                (row.name, row.version, row.metadata_text, row.metadata_sha256),
+            )
+            tx.execute(
+                "INSERT INTO names (name, last_version) VALUES (?, ?) ON CONFLICT (name) "
+                "DO UPDATE SET last_version = max(last_version, excluded.last_version)",
+                (row.name, row.version),
+            )
+    return rows
 
 
 def _replaceable(index: Index, conn: sqlite3.Connection, name: str, version: int) -> Row:

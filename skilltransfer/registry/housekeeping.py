@@ -27,6 +27,7 @@ from skilltransfer.errors import UserError
 from skilltransfer.registry.folder import (
     METADATA_FILE,
     UnsafeFile,
+    check_folder,
     is_real_dir,
     metadata_sha256,
     read_metadata,
@@ -186,6 +187,32 @@ def checkpoint_folders(root: Path) -> Iterator[tuple[str, int, Path]]:
                 yield top.name, int(match.group(1)), entry
 
 
+def folder_row(name: str, version: int, folder: Path) -> Row:
+    """The index row a version folder stands for; UnsafeFile saying why it cannot be one."""
+    data, metadata = read_metadata(folder)
+    if metadata.get("name") != name or metadata.get("version") != version:
+        raise UnsafeFile(
+            f"its {METADATA_FILE} names {metadata.get('name')!r} "
+            f"version {metadata.get('version')!r}"
+        )
+    return Row(name, version, 1, data.decode("utf-8"), sha256(data))
+
+
+def adoptable_row(name: str, version: int, folder: Path) -> Row:
+    """The row of a folder the registry may index by itself, without `reindex`: finished and
+    verified against the digests in its own metadata.json. UnsafeFile saying why not.
+
+    An unfinished folder may be what a killed save left; only `reindex`, asked for, takes it.
+    """
+    row = folder_row(name, version, folder)
+    if row.metadata().get("complete") is not True:
+        raise UnsafeFile(f"its {METADATA_FILE} does not mark it complete (an unfinished save)")
+    problems, _ = check_folder(folder, row.metadata_sha256, keep_weights=False)
+    if problems:
+        raise UnsafeFile("it fails verification: " + "; ".join(problems))
+    return row
+
+
 def rows_from_folders(internal: Internal) -> tuple[list[Row], list[str], dict[str, int]]:
     """What `reindex` rebuilds the index from: (rows, folders skipped and why, highest version
     of each name seen on disk, previous copies included)."""
@@ -195,17 +222,9 @@ def rows_from_folders(internal: Internal) -> tuple[list[Row], list[str], dict[st
     for name, version, folder in checkpoint_folders(internal.root):
         seen[name] = max(seen.get(name, 0), version)
         try:
-            data, metadata = read_metadata(folder)
+            rows.append(folder_row(name, version, folder))
         except UnsafeFile as problem:
             skipped.append(f"{folder}: {problem}")
-            continue
-        if metadata.get("name") != name or metadata.get("version") != version:
-            skipped.append(
-                f"{folder}: its {METADATA_FILE} names {metadata.get('name')!r} "
-                f"version {metadata.get('version')!r}"
-            )
-            continue
-        rows.append(Row(name, version, 1, data.decode("utf-8"), sha256(data)))
     previous = internal.existing_area("previous")
     pattern = re.compile(rf"({NAME_RE.pattern})@v([1-9][0-9]*)\.[0-9a-f]{{12}}")
     for entry in previous.iterdir() if previous is not None else ():

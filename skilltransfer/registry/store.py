@@ -34,7 +34,12 @@ from typing import TYPE_CHECKING, Any
 
 from skilltransfer.errors import UserError
 from skilltransfer.provenance import provenance
-from skilltransfer.registry.commits import commit_new, commit_replace, remove_version
+from skilltransfer.registry.commits import (
+    adopt_folders,
+    commit_new,
+    commit_replace,
+    remove_version,
+)
 from skilltransfer.registry.folder import (
     METADATA_FILE,
     WEIGHTS_FILE,
@@ -48,6 +53,7 @@ from skilltransfer.registry.folder import (
 )
 from skilltransfer.registry.housekeeping import (
     Internal,
+    adoptable_row,
     checkpoint_folders,
     delete,
     rows_from_folders,
@@ -142,6 +148,7 @@ class Registry:
 
         Training calls this before its first step, so that the work is not lost at the end.
         """
+        self._adopt_unindexed()  # before .registry exists: else it would look like a lost index
         try:
             probe = self._internal.new_staging_folder("probe")
         except OSError as error:
@@ -386,6 +393,7 @@ class Registry:
         A registry with checkpoint folders but no (or an empty) index has lost its index:
         that is an error naming `reindex`, never "empty", so nobody acts on a wrong picture.
         """
+        self._adopt_unindexed()
         with self._index.connect(create=False) as conn:
             if conn is None and next(checkpoint_folders(self.root), None) is not None:
                 state = "an empty" if self.index_path.exists() else "no"
@@ -394,6 +402,57 @@ class Registry:
                     + REINDEX_HINT.replace("rebuild it", "rebuild the index")
                 )
             yield conn
+
+    def _adopt_unindexed(self) -> None:
+        """Index the finished, verified version folders the index lacks, so that the skills
+        shipped in a checkout (folders committed, index not) load by name or path at once.
+
+        Not after a lost index (.registry there, its index gone): which versions were retired
+        is lost with it, so only `reindex`, asked for, rebuilds it. Nor in a read-only registry.
+        """
+        if self._index_lost() or not os.access(self.root, os.W_OK):
+            return
+        with contextlib.suppress(UserError):  # a damaged index: the read that follows says so
+            with self._index.connect(create=False) as conn:
+                known = (
+                    set()
+                    if conn is None
+                    else {(row.name, row.version) for row in self._index.fetch_all(conn)}
+                )
+            never_indexed = conn is None
+            if not self._adoptable(known) and not (
+                # folders but never an index: create it, so they are listed as unindexed
+                never_indexed and next(checkpoint_folders(self.root), None) is not None
+            ):
+                return
+            self._internal.area("staging")  # creates .registry; refuses one that is a link
+            adopt_folders(self._index, self._internal, self._adoptable)
+
+    def _adoptable(self, known: set[tuple[str, int]]) -> builtins.list[Row]:
+        rows = []
+        for name, version, folder in checkpoint_folders(self.root):
+            if (name, version) not in known:
+                with contextlib.suppress(UnsafeFile):
+                    rows.append(adoptable_row(name, version, folder))
+        return rows
+
+    def _index_lost(self) -> bool:
+        """.registry exists but its index does not (or is an empty file)."""
+        if not os.path.lexists(self._internal.dir):
+            return False
+        return not self.index_path.exists() or self.index_path.stat().st_size == 0
+
+    def _why_unindexed(self, name: str, version: int, folder: Path) -> str:
+        """Why a folder inside the registry is not in its index, in a few words."""
+        if self._index_lost():
+            return "the registry's index is lost"
+        if not os.access(self.root, os.W_OK):
+            return "the registry is read-only, so it cannot be added"
+        try:
+            adoptable_row(name, version, folder)
+        except UnsafeFile as problem:
+            return str(problem)
+        return "it could not be added to the index"
 
     def _fetch_one(self, name: str, version: int) -> Row | None:
         with self._index.connect(create=False) as conn:
@@ -436,10 +495,11 @@ class Registry:
         if NAME_RE.fullmatch(name) and _same_path(folder, self._folder(name, version)):
             with contextlib.suppress(UserError):
                 return self.resolve(f"{name}@v{version}")
+            why = self._why_unindexed(name, version, folder)
             raise UserError(
-                f"'{ref}' is inside the registry at {self.root} but not in its index (left by "
-                "an interrupted save?); copy it elsewhere to load it by path, or run "
-                "`skilltransfer checkpoints reindex`"
+                f"'{ref}' is inside the registry at {self.root} but not in its index ({why}); "
+                "`skilltransfer checkpoints reindex` adds it as it is, or copy it elsewhere to "
+                "load it by path"
             )
         return Checkpoint(name, version, folder, {**metadata, "path": str(folder)})
 
