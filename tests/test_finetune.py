@@ -137,3 +137,10 @@ def test_transfer_variant_names_each_option_that_differs_from_plain_transfer():
         "transfer=sampler",
         "anneal=10",
     ]
+
+
+def test_a_resume_says_it_keeps_the_checkpoints_agent_settings(pretrained, capsys):
+    capsys.readouterr()
+    argv = ["pretrain", "resume=base", "steps=120", "hydra.run.dir=again", "eval.episodes=1"]
+    assert main(argv) == 0
+    assert "agent settings from base@v1: the same as the defaults here" in capsys.readouterr().err

@@ -9,10 +9,10 @@ import pytest
 from skilltransfer.cli import main
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Registry
+from skilltransfer.workflows.skill_agent import SKILL_KEYS
 
 SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints"
 # skill folder -> (its version folder, the broad task it was trained on, a target of its family)
-AGENT = ["agent.double_q=true", "agent.svgd_space=pretanh", "agent.tau=0.005"]
 SKILLS = {
     "cheetah-run-any": ("v1", "cheetah_run_any", "cheetah_run_backward"),
     "walker-run-any": ("v1", "walker_run_any", "walker_run_backward"),
@@ -22,19 +22,65 @@ SKILLS = {
 }
 
 
+TINY = ["steps=40", "train.min_replay=20", "eval.interval=40", "eval.episodes=1"]
+
+
 @pytest.mark.parametrize("name", sorted(SKILLS))
-def test_a_shipped_skill_finetunes_by_path(name, workdir, capsys):
+def test_a_shipped_skill_finetunes_by_path_with_its_own_agent(name, workdir, capsys):
     version, trained_on, target = SKILLS[name]
     folder = SHIPPED / name / version
     meta = json.loads((folder / "metadata.json").read_text())
     assert meta["task"] == trained_on and meta["complete"] is True
     argv = ["finetune", "--from", str(folder), f"task={target}", "hydra.run.dir=ft"]
-    tiny = ["steps=40", "train.min_replay=20", "eval.interval=40", "eval.episodes=1"]
-    tiny += AGENT  # the settings the skill was trained and measured with (docs/results.md)
-    assert main([*argv, *tiny, "rollouts.eval=false"]) == 0
+    assert main([*argv, *TINY, "rollouts.eval=false"]) == 0
     child = Registry().resolve(target)  # the workdir's own registry: the shipped one untouched
     assert child.metadata["parent"] == str(folder)
     assert json.loads((workdir / "ft" / "run.json").read_text())["source"] == str(folder)
+    # No agent overrides: the run trained with the skill's settings, and said so.
+    theirs, ours = meta["config"]["agent"], child.metadata["config"]["agent"]
+    assert {k: ours[k] for k in SKILL_KEYS if k in theirs} == {
+        k: theirs[k] for k in SKILL_KEYS if k in theirs
+    }
+    err = capsys.readouterr().err
+    assert f"agent settings from {name}@{version}:" in err
+    assert f"starting from {name}@{version} ({folder}, weights sha256 " in err
+
+
+def test_command_line_agent_keys_win_over_the_skill_and_warn(workdir, capsys):
+    folder = SHIPPED / "cheetah-run-any" / "v1"  # trained with double Q, pre-tanh, tau 0.005
+    argv = ["finetune", "--from", str(folder), "task=cheetah_run_backward", "hydra.run.dir=ft"]
+    argv += ["agent.double_q=false", "agent.tau=0.01", "rollouts.eval=false", *TINY]
+    assert main(argv) == 0
+    agent = Registry().resolve("cheetah_run_backward").metadata["config"]["agent"]
+    assert agent["double_q"] is False and agent["tau"] == 0.01
+    assert agent["svgd_space"] == "pretanh"  # not given: the skill's
+    err = capsys.readouterr().err
+    assert "agent settings from cheetah-run-any@v1: svgd_space=pretanh" in err
+    assert (
+        "warning: agent.double_q=false drops the second Q network cheetah-run-any@v1 was "
+        "trained with" in err
+    )
+    assert (
+        "warning: agent.tau=0.01 changes what cheetah-run-any@v1 was trained with (tau=0.005)"
+        in err
+    )
+
+
+def test_other_hidden_sizes_are_refused_in_one_line(workdir, capsys):
+    folder = SHIPPED / "cheetah-run-any" / "v1"
+    argv = ["finetune", "--from", str(folder), "task=cheetah_run_backward", "hydra.run.dir=ft"]
+    assert main([*argv, "agent.hidden=[64,64]", *TINY]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "agent.hidden=[64, 64] does not match cheetah-run-any@v1's" in err
+    assert not (workdir / "ft").exists()
+
+
+def test_evaluate_says_which_agent_settings_the_skill_has(workdir, capsys):
+    folder = SHIPPED / "cheetah-run-any" / "v1"
+    argv = ["evaluate", "--from", str(folder), "episodes=1", "hydra.run.dir=ev"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "agent settings from cheetah-run-any@v1: " in out and "double_q=true" in out
 
 
 def test_shipped_skills_verify_and_appear_once_indexed(workdir, capsys):

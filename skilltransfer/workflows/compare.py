@@ -61,7 +61,8 @@ def run_job(cfg: DictConfig) -> str:
         if cfg.arm == "scratch":
             name = cfg.name or f"{cfg.task}-scratch-seed{cfg.seed}"
             return train(cfg, run_dir, name=name, arm="scratch").ref
-        init = prepare(cfg.arm, cfg, overrides=[])
+        # the sweep's overrides: the command line's agent keys win over the skill's settings
+        init = prepare(cfg.arm, cfg, overrides=list(HydraConfig.get().overrides.task))
         source, variant = init.reference, transfer_variant(cfg)
         arm = "+".join([arm_label(init.checkpoint, source), *variant])  # cheetah-any@v1+q_recentre
         tag = "".join("-" + word.replace("=", "") for word in variant)

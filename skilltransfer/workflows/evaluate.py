@@ -26,6 +26,7 @@ from skilltransfer.provenance import provenance
 from skilltransfer.registry import Registry
 from skilltransfer.rollouts import RolloutLogger
 from skilltransfer.workflows.checks import check_run_folder
+from skilltransfer.workflows.skill_agent import evaluated_settings_line
 from skilltransfer.workflows.train import (
     check_compatible,
     setup_torch,
@@ -114,6 +115,7 @@ def main(argv: list[str]) -> int:
         print(json.dumps(summary))
         return 0
     kind = "deterministic" if cfg.deterministic else "stochastic"
+    print(evaluated_settings_line(checkpoint))
     print(
         f"{checkpoint.ref} on {cfg.task} (seed {cfg.seed}, {kind}): return "
         f"{summary['return_mean']:.4g} +- {summary['return_std']:.3g} over {len(results)} episodes"

@@ -3,21 +3,24 @@
 
 Loads the checkpoint (hashes verified), refuses it unless its observation and action specs
 equal the task's, and starts training from its weights with fresh optimisers and a fresh
-replay buffer. The temperature and reward scale are the target task's (from its config), unless
-overridden; the network sizes are the checkpoint's. `q_recentre=true` moves the transferred Q to
-the new reward's level before the first update (skilltransfer.agent.recentre). The result is a
-new checkpoint whose `parent` is the source, so `checkpoints lineage` shows the chain.
+replay buffer. The agent settings are the checkpoint's (skilltransfer.workflows.skill_agent:
+everything that shapes its networks and their update, reward scale and temperature included),
+unless given on the command line; the network sizes are always the checkpoint's.
+`q_recentre=true` moves the transferred Q to the new reward's level before the first update
+(skilltransfer.agent.recentre). The result is a new checkpoint whose `parent` is the source,
+so `checkpoints lineage` shows the chain.
 """
 
 from __future__ import annotations
 
-from omegaconf import DictConfig, open_dict
+from omegaconf import DictConfig
 
 from skilltransfer.config import load_config, save_config
 from skilltransfer.envs import ObservationFlattener, make_env
 from skilltransfer.errors import UserError
-from skilltransfer.registry import Checkpoint, Registry
+from skilltransfer.registry import WEIGHTS_FILE, Checkpoint, Registry
 from skilltransfer.workflows.checks import check_run_folder
+from skilltransfer.workflows.skill_agent import take_skill_agent
 from skilltransfer.workflows.train import (
     Initialisation,
     check_compatible,
@@ -49,7 +52,8 @@ def transfer_variant(cfg: DictConfig) -> list[str]:
 
 
 def prepare(ref: str, cfg: DictConfig, overrides: list[str]) -> Initialisation:
-    """Load and check the source checkpoint; align the network sizes with it."""
+    """Load and check the source checkpoint; give `cfg.agent` its settings (the log lines
+    saying so travel in the Initialisation)."""
     if cfg.q_recentre and "q" not in TRANSFER_PARTS[cfg.transfer]:
         raise UserError(
             f"q_recentre=true shifts the transferred Q, but transfer={cfg.transfer} copies none; "
@@ -61,21 +65,13 @@ def prepare(ref: str, cfg: DictConfig, overrides: list[str]) -> Initialisation:
     check_compatible(
         source, spec_metadata(env, ObservationFlattener(env.observation_spec())), cfg.task
     )
-    _match_sizes(source, cfg, overrides)
+    notes = take_skill_agent(cfg, source, overrides)
+    digest = source.metadata["files"][WEIGHTS_FILE][:12]  # verified by the load above
+    notes.insert(0, f"starting from {source.ref} ({source.path}, weights sha256 {digest})")
     parts = TRANSFER_PARTS[cfg.transfer]
-    return Initialisation(tensors, None, parts, source, registry.reference_for(source))
-
-
-def _match_sizes(source: Checkpoint, cfg: DictConfig, overrides: list[str]) -> None:
-    """The networks are the checkpoint's: its hidden sizes replace the config's."""
-    hidden = list(source.metadata["config"]["agent"]["hidden"])
-    asked = any(o.split("=", 1)[0].lstrip("+") == "agent.hidden" for o in overrides)
-    if asked and list(cfg.agent.hidden) != hidden:
-        raise UserError(
-            f"agent.hidden={list(cfg.agent.hidden)} does not match {source.ref}'s {hidden}"
-        )
-    with open_dict(cfg):
-        cfg.agent.hidden = hidden
+    return Initialisation(
+        tensors, None, parts, source, registry.reference_for(source), notes=tuple(notes)
+    )
 
 
 def main(argv: list[str]) -> int:

@@ -23,6 +23,7 @@ from skilltransfer.workflows.checks import (
     check_run_folder,
     require_training_metadata,
 )
+from skilltransfer.workflows.skill_agent import resumed_settings_line
 from skilltransfer.workflows.train import Initialisation, split_from, train
 
 ALL_PARTS = ("q", "q_target", "sampler", "q_optim", "sampler_optim")
@@ -108,5 +109,6 @@ def resume(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, Initialis
         checkpoint,
         reference=registry.reference_for(checkpoint),
         in_place=registry.is_indexed(checkpoint) and not finished,
+        notes=(resumed_settings_line(cfg, stored, checkpoint.ref),),
     )
     return stored, init

@@ -133,6 +133,8 @@ class Initialisation:
     reference: str = ""  # how children record it: NAME@vN, or a path outside this registry
     # a resume: continue the checkpoint's own version (else a new version, origin recorded)
     in_place: bool = False
+    # lines for the run log, before the first step: where it starts and with which settings
+    notes: tuple[str, ...] = ()
 
 
 def train(
@@ -259,6 +261,8 @@ class Trainer:
             run_dir, cfg.steps, TRAIN_FIELDS, bool(cfg.tensorboard), cfg.task, self.env_steps
         )
         self.log.write(f"agent: {self.impl} implementation ({impl_reason})")
+        for note in init.notes if init is not None else ():
+            self.log.write(note)
         if resume and init is not None:
             self.restore_replay(init.checkpoint)
         for row in self.eval_history:  # a resumed run's eval.csv holds the whole curve
