@@ -24,6 +24,7 @@ class EpisodeResult:
     last: dm_env.TimeStep | None = None
     actions: list[np.ndarray] = field(default_factory=list)  # one per step taken
     rewards: list[float] = field(default_factory=list)
+    positions: list[np.ndarray] = field(default_factory=list)  # `track()` after each observation
 
 
 def run_episode(
@@ -33,11 +34,14 @@ def run_episode(
     recorder=None,
     episode: int = 0,
     tag: str = "eval",
+    track: Callable[[], np.ndarray] | None = None,
 ) -> EpisodeResult:
-    """Reset, act until the episode ends; log each TimeStep to `recorder` if given."""
+    """Reset, act until the episode ends; log each TimeStep to `recorder` if given, and record
+    `track()` (where the body is, from the physics) with each observation if given."""
     timestep = env.reset()
     obs = flatten(timestep.observation)
     observations, actions, rewards = [obs], [], []
+    positions = [track()] if track is not None else []
     if recorder is not None:
         recorder.begin_episode(episode, tag)
     while True:
@@ -49,11 +53,13 @@ def run_episode(
         timestep = env.step(action)
         obs = flatten(timestep.observation)
         observations.append(obs)
+        if track is not None:
+            positions.append(track())
         actions.append(action)
         rewards.append(float(timestep.reward))
     if recorder is not None:
         recorder.end_episode()
     terminal = timestep.discount == 0.0
     return EpisodeResult(
-        sum(rewards), len(rewards), terminal, observations, timestep, actions, rewards
+        sum(rewards), len(rewards), terminal, observations, timestep, actions, rewards, positions
     )

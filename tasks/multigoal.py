@@ -47,6 +47,11 @@ class MultiGoal(dm_env.Environment):
         self._step = 0
         self._needs_reset = True
 
+    @property
+    def position(self) -> np.ndarray:
+        """The point's x-y now (a copy)."""
+        return self._position.copy()
+
     # dm_env API -------------------------------------------------------------------------
     def reset(self) -> dm_env.TimeStep:
         self._position = self._rng.normal(0.0, self.init_sigma, size=2)

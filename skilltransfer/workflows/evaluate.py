@@ -2,11 +2,12 @@
 
 Runs the checkpoint's policy (on its own task unless `task=` names another of its family), logs
 every episode to MCAP under `rollouts/`, and writes `summary.json` and `run.json`; on multigoal
-tasks also the paper's figure (`trajectories.png`) and which goal each episode reached; on tasks
-that observe the torso's world `position` (the quadruped family) where each episode ended, how
-far it got from its start, the length of its path and, on goal tasks, how close it came to the
-goal. stdout
-is a short text summary, or with `--json` the summary as one JSON object and nothing else.
+tasks also the paper's figure (`trajectories.png`) and which goal each episode reached; on the
+families whose physics defines where the body is (tasks.positions: the cheetah's and walker's
+distance along the track, the quadruped torso's and the multigoal point's x-y) where each
+episode ended, how far it got from its start, the length of its path and, on goal tasks, how
+close it came to the goal. stdout is a short text summary, or with `--json` the summary as one
+JSON object and nothing else.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from skilltransfer.config import load_config, save_config
-from skilltransfer.envs import ObservationFlattener, make_env
+from skilltransfer.envs import ObservationFlattener, make_env, task_info
 from skilltransfer.episodes import run_episode
 from skilltransfer.errors import UserError
 from skilltransfer.policy import load_policy
@@ -34,6 +35,7 @@ from skilltransfer.workflows.train import (
     split_from,
     write_json,
 )
+from tasks.positions import tracker
 
 
 def main(argv: list[str]) -> int:
@@ -73,6 +75,8 @@ def main(argv: list[str]) -> int:
     }
     write_json(run_dir / "run.json", run_info)
     recorder = RolloutLogger(run_dir / "rollouts", meta, env=env, render=cfg.rollouts.render)
+    tracked = tracker(task_info(cfg.task).family)  # None: the task defines no planar position
+    track = (lambda: tracked.position(env)) if tracked is not None else None
     results = []
     try:
         for episode in range(cfg.episodes):
@@ -84,6 +88,7 @@ def main(argv: list[str]) -> int:
                     recorder,
                     episode=episode,
                     tag="eval",
+                    track=track,
                 )
             )
     finally:
@@ -107,8 +112,10 @@ def main(argv: list[str]) -> int:
             summary["figure"] = _trajectories_figure(
                 env, results, summary, run_dir, cfg.deterministic
             )
-    if "position" in flatten.keys:
-        summary.update(_path_summary(env, flatten, results))
+    if tracked is not None:
+        goal = getattr(getattr(env, "task", None), "layout", None)
+        paths = [np.stack(r.positions) for r in results]
+        summary.update(_path_summary(tracked.body, paths, goal))
     write_json(run_dir / "summary.json", summary)
     write_json(run_dir / "run.json", {**run_info, "summary": summary})
     if as_json:
@@ -125,8 +132,8 @@ def main(argv: list[str]) -> int:
         print(f"episodes ending at each paying goal: {counts}")
     if "displacement_mean" in summary:
         line = (
-            f"torso {summary['displacement_mean']:.3g} m from its start at the end, along a path "
-            f"of {summary['path_length_mean']:.3g} m (means)"
+            f"{summary['path_body']} {summary['displacement_mean']:.3g} m from its start at the "
+            f"end, along a path of {summary['path_length_mean']:.3g} m (means)"
         )
         if "goal_distance_final_mean" in summary:
             line += (
@@ -149,12 +156,12 @@ def _multigoal_summary(env, results) -> dict:
     return {"goal_counts": by_goal, "at_goal": sum(v for v in by_goal.values())}
 
 
-def _path_summary(env, flatten: ObservationFlattener, results) -> dict:
-    """Where the torso went (world x-y, m): each episode's end, distance from its start and path
-    length and, on a goal task (`task.layout`), its distance to the goal at the end and at the
-    closest."""
-    paths = [flatten.field(np.stack(r.observations), "position").astype(float) for r in results]
+def _path_summary(body: str, paths: list[np.ndarray], goal=None) -> dict:
+    """Where the tracked body went (m, from the physics: tasks.positions): each episode's end,
+    distance from its start and path length and, on a goal task (`task.layout`), its distance
+    to the goal at the end and at the closest."""
     summary: dict = {
+        "path_body": body,
         "final_positions": [path[-1].round(3).tolist() for path in paths],
         "displacements": [float(np.linalg.norm(p[-1] - p[0])) for p in paths],
         # Far longer than the displacement: rocking or circling, not travelling.
@@ -162,8 +169,6 @@ def _path_summary(env, flatten: ObservationFlattener, results) -> dict:
     }
     summary["displacement_mean"] = float(np.mean(summary["displacements"]))
     summary["path_length_mean"] = float(np.mean(summary["path_lengths"]))
-    task = getattr(env, "task", None)
-    goal = getattr(task, "layout", None)
     if goal is not None:
         to_goal = [np.linalg.norm(path - np.asarray(goal.goal), axis=1) for path in paths]
         summary["goal"] = list(goal.goal)
