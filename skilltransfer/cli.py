@@ -7,9 +7,12 @@ checkpoints, rollouts) use argparse. A `UserError` anywhere prints one line and 
 
 from __future__ import annotations
 
+import ast
 import importlib
+import importlib.util
 import os
 import sys
+from pathlib import Path
 
 from skilltransfer.errors import UserError
 from skilltransfer.platform import choose_gl_backend
@@ -43,8 +46,7 @@ def command_help(command: str) -> str:
     from skilltransfer.options import help_lines
     from skilltransfer.schema import SCHEMAS
 
-    module = importlib.import_module(COMMANDS[command][0])
-    usage_line = (module.__doc__ or "").strip().splitlines()[0].strip("`. ")
+    usage_line = _docstring(COMMANDS[command][0]).strip().splitlines()[0].strip("`. ")
     lines = [
         f"usage: {usage_line}",
         "",
@@ -55,6 +57,22 @@ def command_help(command: str) -> str:
         lines.append("--runs DIR [DIR ...] rebuilds a report from finished runs (no training).")
     lines += ["", "keys (default, description [valid range]):", *help_lines(SCHEMAS[command])]
     return "\n".join(lines)
+
+
+def _docstring(module: str) -> str:
+    """A module's docstring, read from its source: importing a workflow imports torch."""
+    spec = importlib.util.find_spec(module)
+    assert spec is not None and spec.origin is not None
+    return ast.get_docstring(ast.parse(Path(spec.origin).read_text())) or ""
+
+
+def check_options(command: str, rest: list[str]) -> None:
+    """A training command's `--` options, checked before its (seconds-long) imports."""
+    from skilltransfer.workflows.arguments import split_from
+
+    if command == "compare-transfer" and "--runs" in rest:
+        return  # its own parser: --runs DIR [DIR ...]
+    split_from([arg for arg in rest if not (command == "evaluate" and arg == "--json")])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -77,6 +95,8 @@ def main(argv: list[str] | None = None) -> int:
         if command in TRAINING and any(a in ("-h", "--help") for a in rest):
             print(command_help(command))
             return 0
+        if command in TRAINING:
+            check_options(command, rest)
         module = importlib.import_module(COMMANDS[command][0])
         return int(module.main(rest) or 0)
     except UserError as error:

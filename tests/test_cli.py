@@ -156,3 +156,35 @@ def test_non_finite_loss_stops_training_and_keeps_saved_checkpoints(workdir, cap
     registry = Registry()
     assert [c.ref for c in registry.list()] == ["good@v1"]
     registry.load("good")  # still verifies
+
+
+FAST_FAILURE = """
+import sys
+from skilltransfer.cli import main
+code = main(sys.argv[1:])
+print(code, *[m for m in ("torch", "dm_control", "mujoco") if m in sys.modules])
+"""
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["pretrain", "--bogus"],
+        ["finetune", "--from"],
+        ["evaluate", "--json", "--bogus"],
+        ["pretrain", "--help"],
+        ["compare-transfer", "--help"],
+    ],
+)
+def test_option_errors_and_help_come_before_the_heavy_imports(argv):
+    """Answered without importing torch, dm_control or mujoco (seconds each), so at once; in a
+    subprocess, so that this process's own imports do not count."""
+    done = subprocess.run(
+        [sys.executable, "-c", FAST_FAILURE, *argv], capture_output=True, text=True, timeout=60
+    )
+    code, *heavy = done.stdout.strip().splitlines()[-1].split()
+    assert heavy == [], (done.stdout[-500:], done.stderr)
+    if "--help" in argv:
+        assert code == "0" and "keys (default, description [valid range]):" in done.stdout
+    else:
+        assert code == "2" and done.stderr.count("\n") == 1 and "error:" in done.stderr

@@ -8,15 +8,20 @@
 
 from __future__ import annotations
 
-import torch
+from typing import TYPE_CHECKING
 
 from skilltransfer.agent.config import IMPLS, SQLConfig
+
+if TYPE_CHECKING:  # torch is imported where an agent is made: `--help` and config errors need
+    import torch  # only SQLConfig, and should not wait seconds for torch
 
 __all__ = ["SQLConfig", "make_agent", "resolve_impl"]
 
 
 def resolve_impl(config: SQLConfig, device: str | torch.device = "cpu") -> tuple[str, str]:
     """(implementation, why) for `config` on `device`; ValueError for impossible asks."""
+    import torch
+
     from skilltransfer.agent.common import check_config
     from skilltransfer.agent.fast.agent import supports
 

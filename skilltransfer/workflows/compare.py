@@ -39,9 +39,10 @@ from skilltransfer.config import CONF_DIR, load_config, save_config, task_defaul
 from skilltransfer.errors import UserError
 from skilltransfer.registry import WEIGHTS_FILE, Checkpoint
 from skilltransfer.report import build_report, few_seeds_warning, find_runs, group_by_arm
+from skilltransfer.workflows.arguments import split_from
 from skilltransfer.workflows.checks import check_run_folder
 from skilltransfer.workflows.finetune import prepare, transfer_variant
-from skilltransfer.workflows.train import split_from, train
+from skilltransfer.workflows.train import train
 
 # keys of compare-transfer itself, not passed on to the runs
 OWN_KEYS = ("seeds", "jobs", "threshold", "scratch", "report.", "hydra.run.")

@@ -26,13 +26,13 @@ from skilltransfer.policy import load_policy
 from skilltransfer.provenance import provenance
 from skilltransfer.registry import Registry
 from skilltransfer.rollouts import RolloutLogger
+from skilltransfer.workflows.arguments import split_from
 from skilltransfer.workflows.checks import check_run_folder
 from skilltransfer.workflows.skill_agent import evaluated_settings_line
 from skilltransfer.workflows.train import (
     check_compatible,
     setup_torch,
     spec_metadata,
-    split_from,
     write_json,
 )
 from tasks.positions import tracker
@@ -122,11 +122,11 @@ def main(argv: list[str]) -> int:
         print(json.dumps(summary))
         return 0
     kind = "deterministic" if cfg.deterministic else "stochastic"
-    print(evaluated_settings_line(checkpoint))
     print(
         f"{checkpoint.ref} on {cfg.task} (seed {cfg.seed}, {kind}): return "
         f"{summary['return_mean']:.4g} +- {summary['return_std']:.3g} over {len(results)} episodes"
     )
+    print(evaluated_settings_line(checkpoint))
     if "goal_counts" in summary:
         counts = ", ".join(f"{goal} {n}" for goal, n in summary["goal_counts"].items())
         print(f"episodes ending at each paying goal: {counts}")

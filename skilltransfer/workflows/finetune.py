@@ -19,13 +19,13 @@ from skilltransfer.config import load_config, save_config
 from skilltransfer.envs import ObservationFlattener, make_env
 from skilltransfer.errors import UserError
 from skilltransfer.registry import WEIGHTS_FILE, Checkpoint, Registry
+from skilltransfer.workflows.arguments import split_from
 from skilltransfer.workflows.checks import check_run_folder
 from skilltransfer.workflows.skill_agent import take_skill_agent
 from skilltransfer.workflows.train import (
     Initialisation,
     check_compatible,
     spec_metadata,
-    split_from,
     train,
 )
 

@@ -18,13 +18,14 @@ from skilltransfer.config import load_config, save_config, saved_config
 from skilltransfer.envs import catalog
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry
+from skilltransfer.workflows.arguments import split_from
 from skilltransfer.workflows.checks import (
     check_config_types,
     check_run_folder,
     require_training_metadata,
 )
 from skilltransfer.workflows.skill_agent import resumed_settings_line
-from skilltransfer.workflows.train import Initialisation, split_from, train
+from skilltransfer.workflows.train import Initialisation, train
 
 ALL_PARTS = ("q", "q_target", "sampler", "q_optim", "sampler_optim")
 # Keys that change how a run executes, not what it computes: a resume takes them as given.

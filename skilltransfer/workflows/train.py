@@ -514,24 +514,3 @@ def check_compatible(checkpoint: Checkpoint, specs: dict, task: str) -> None:
             f"observation spec {show(theirs_obs)} of {checkpoint.ref} does not match "
             f"{show(ours_obs)} of {task}"
         )
-
-
-def split_from(argv: list[str]) -> tuple[list[str], list[str]]:
-    """Pull `--from REF` (repeatable, also `--from=REF`) out of the arguments."""
-    refs, rest, i = [], [], 0
-    while i < len(argv):
-        arg = argv[i]
-        if arg == "--from":
-            if i + 1 >= len(argv):
-                raise UserError("--from needs a checkpoint reference (NAME, NAME@vN or a path)")
-            refs.append(argv[i + 1])
-            i += 2
-            continue
-        if arg.startswith("--from="):
-            refs.append(arg.split("=", 1)[1])
-        elif arg.startswith("--"):
-            raise UserError(f"unknown option '{arg}'; options: --from REF, then key=value")
-        else:
-            rest.append(arg)
-        i += 1
-    return refs, rest
