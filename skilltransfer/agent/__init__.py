@@ -8,9 +8,12 @@
 
 from __future__ import annotations
 
-import torch
+from typing import TYPE_CHECKING
 
 from skilltransfer.agent.config import IMPLS, SQLConfig
+
+if TYPE_CHECKING:  # torch is imported where an agent is made: `--help` and config errors need
+    import torch  # only SQLConfig, and should not wait seconds for torch
 
 __all__ = ["SQLConfig", "make_agent", "resolve_impl"]
 
@@ -22,6 +25,8 @@ def resolve_impl(config: SQLConfig, device: str | torch.device = "cpu") -> tuple
     and the reference elsewhere. Both run on any device when asked for; the fast path on CUDA
     is checked against the reference by `make gpu-check`, not by the CPU test suite.
     """
+    import torch
+
     from skilltransfer.agent.common import check_config
 
     check_config(config)

@@ -42,9 +42,10 @@ from skilltransfer.provenance import provenance
 from skilltransfer.registry import WEIGHTS_FILE, Checkpoint
 from skilltransfer.report import build_report, few_seeds_warning, find_runs, group_by_arm
 from skilltransfer.report.runs import code_state_of
+from skilltransfer.workflows.arguments import split_from
 from skilltransfer.workflows.checks import check_run_folder
 from skilltransfer.workflows.finetune import TRANSFER_PARTS, prepare, transfer_variant
-from skilltransfer.workflows.train import Initialisation, Trainer, split_from, train
+from skilltransfer.workflows.train import Initialisation, Trainer, train
 
 # keys of compare-transfer itself, not passed on to the runs
 OWN_KEYS = (
@@ -87,7 +88,8 @@ def run_job(cfg: DictConfig) -> str:
         if role == "scratch":
             name = cfg.name or f"{cfg.task}-scratch-seed{cfg.seed}"
             return train(cfg, run_dir, name=name, arm="scratch", role=role).ref
-        init = prepare(ref, cfg, overrides=[])
+        # the sweep's overrides: the command line's agent keys win over the skill's settings
+        init = prepare(ref, cfg, overrides=list(HydraConfig.get().overrides.task))
         source = init.reference
         if role == "frozen":
             return run_frozen(cfg, run_dir, init)

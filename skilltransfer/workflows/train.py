@@ -133,6 +133,8 @@ class Initialisation:
     reference: str = ""  # how children record it: NAME@vN, or a path outside this registry
     # a resume: continue the checkpoint's own version (else a new version, origin recorded)
     in_place: bool = False
+    # lines for the run log, before the first step: where it starts and with which settings
+    notes: tuple[str, ...] = ()
 
 
 def train(
@@ -268,6 +270,8 @@ class Trainer:
             run_dir, cfg.steps, TRAIN_FIELDS, bool(cfg.tensorboard), cfg.task, self.env_steps
         )
         self.log.write(f"agent: {self.impl} implementation ({impl_reason})")
+        for note in init.notes if init is not None else ():
+            self.log.write(note)
         if resume and init is not None:
             self.restore_replay(init.checkpoint)
         for row in self.eval_history:  # a resumed run's eval.csv holds the whole curve
@@ -557,24 +561,3 @@ def check_compatible(checkpoint: Checkpoint, specs: dict, task: str) -> None:
             f"observation spec {show(theirs_obs)} of {checkpoint.ref} does not match "
             f"{show(ours_obs)} of {task}"
         )
-
-
-def split_from(argv: list[str]) -> tuple[list[str], list[str]]:
-    """Pull `--from REF` (repeatable, also `--from=REF`) out of the arguments."""
-    refs, rest, i = [], [], 0
-    while i < len(argv):
-        arg = argv[i]
-        if arg == "--from":
-            if i + 1 >= len(argv):
-                raise UserError("--from needs a checkpoint reference (NAME, NAME@vN or a path)")
-            refs.append(argv[i + 1])
-            i += 2
-            continue
-        if arg.startswith("--from="):
-            refs.append(arg.split("=", 1)[1])
-        elif arg.startswith("--"):
-            raise UserError(f"unknown option '{arg}'; options: --from REF, then key=value")
-        else:
-            rest.append(arg)
-        i += 1
-    return refs, rest
