@@ -511,3 +511,21 @@ def test_one_clean_revision_needs_no_flag(tmp_path):
     code = json.loads(paths["metrics"].read_text())["code"]
     assert code == {"states": {"aaaaaaaaaaaa": 12}, "mixed": False}
     assert "allow_mixed" not in paths["markdown"].read_text()
+
+
+def test_reading_notes_name_a_jumpstart_gain_and_a_ratio_over_a_near_zero_baseline():
+    from skilltransfer.report.document import reading_notes
+
+    # learning from 0 to 100 against a skill that starts at 90: a gain that is all jumpstart
+    scratch = [make_run("scratch", s, STEPS) for s in range(3)]
+    skilled = [make_run(REF, s, 90 + STEPS / 10) for s in range(3)]
+    notes = reading_notes(compare({"scratch": scratch, REF: skilled}, reps=50, engine="numpy"))
+    assert len(notes) == 1 and "before any update" in notes[0]
+    # scratch's AUC near zero (it falls below zero and back): the ratio's quotient is noise
+    flat = [make_run("scratch", s, np.sin(STEPS / 100 * 2 * np.pi)) for s in range(3)]
+    rising = [make_run(REF, s, STEPS) for s in range(3)]
+    notes = reading_notes(compare({"scratch": flat, REF: rising}, reps=50, engine="numpy"))
+    assert len(notes) == 1 and "near zero" in notes[0]
+    # an ordinary comparison gets no note
+    learning = [make_run(REF, s, 20 + STEPS) for s in range(3)]
+    assert reading_notes(compare({"scratch": scratch, REF: learning}, reps=50, engine="numpy")) == []

@@ -337,8 +337,9 @@ def _sections(
 
     summary += f" Final return: {metrics['final_basis']}."
     warnings = [("warning", w) for w in (_code_warning(metrics), few_seeds_warning(metrics)) if w]
+    notes = [("p", note) for note in reading_notes(metrics)]
     return [
-        ("Summary", [*warnings, ("p", summary)]),
+        ("Summary", [*warnings, ("p", summary), *notes]),
         ("Metrics", [("table", (header, rows, True)), ("list", definitions)]),
         ("Comparisons", _comparison_blocks(metrics)),
         ("Curves", [("image", "IQM evaluation return per arm with 95% CI band")]),
@@ -357,6 +358,43 @@ def _sections(
         ),
         ("Reproduce", reproduce),
     ]
+
+
+# A transferred arm whose first evaluation holds this share of its final return gained mostly
+# what the skill brings before any update; a scratch AUC this small against the difference
+# makes the transfer ratio (a quotient by it) swing with noise.
+JUMPSTART_SHARE = 0.8
+SMALL_BASELINE = 0.2
+
+
+def reading_notes(metrics: dict[str, Any]) -> list[str]:
+    """Plain-words guidance where the headline numbers mislead: a gain that is all jumpstart,
+    or a transfer ratio over a near-zero scratch AUC."""
+    arms = metrics["arms"]
+    scratch = next((arm for arm in arms.values() if arm["role"] == "scratch"), None)
+    notes = []
+    for name, arm in arms.items():
+        if arm["role"] != "transferred":
+            continue
+        start, end = arm["jumpstart"]["value"], arm["final"]["mean"]
+        if end and end > 0 and start >= JUMPSTART_SHARE * end:
+            notes.append(
+                f"{arm_label(name)} starts at {format_value(start, 'return')} of its final "
+                f"{format_value(end, 'return')}: most of its gain is what the skill earns before "
+                "any update. The frozen arm and the fine-tune gain (transferred minus frozen) "
+                "say what fine-tuning added."
+            )
+        if scratch is None:
+            continue
+        base, own = scratch["auc"]["value"], arm["auc"]["value"]
+        if abs(base) < SMALL_BASELINE * abs(own - base):
+            notes.append(
+                f"The transfer ratio of {arm_label(name)} divides by scratch's AUC, "
+                f"{format_value(base, 'return')}, near zero against the difference "
+                f"{format_value(own - base, 'return')}: read the AUC difference in return units "
+                "(Comparisons) rather than the ratio."
+            )
+    return notes
 
 
 def _mean_sd(final: dict[str, Any]) -> str:
