@@ -56,12 +56,12 @@ def main() -> None:
         stacked_w = torch.stack(weights).transpose(1, 2)  # (2, in, out)
         stacked_b = torch.stack(biases).unsqueeze(1)
 
-        def two_calls():
+        def two_calls(x=x, weights=weights, biases=biases):
             for w, b in zip(weights, biases):
                 linear(x, w, b, relu=True)
 
-        def batched():
-            torch.baddbmm(stacked_b, stacked_x, stacked_w).relu_()
+        def batched(b=stacked_b, x=stacked_x, w=stacked_w):
+            torch.baddbmm(b, x, w).relu_()
 
         for fn in (two_calls, batched):  # warm-up: kernels, allocator
             cpu_us(fn, 20)

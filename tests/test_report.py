@@ -528,4 +528,5 @@ def test_reading_notes_name_a_jumpstart_gain_and_a_ratio_over_a_near_zero_baseli
     assert len(notes) == 1 and "near zero" in notes[0]
     # an ordinary comparison gets no note
     learning = [make_run(REF, s, 20 + STEPS) for s in range(3)]
-    assert reading_notes(compare({"scratch": scratch, REF: learning}, reps=50, engine="numpy")) == []
+    plain = compare({"scratch": scratch, REF: learning}, reps=50, engine="numpy")
+    assert reading_notes(plain) == []
