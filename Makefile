@@ -3,7 +3,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
 .PHONY: install test test-slow demo lint typecheck check format bench results-learning clean \
-	tasks-table report-screenshot gpu-check
+	tasks-table report-screenshot gpu-check readme-numbers
 
 install: $(STAMP)
 
@@ -66,6 +66,12 @@ results-learning: install
 # share of it (CUDA when available, else a smaller CPU run); writes docs/performance.md's GPU table.
 gpu-check: install
 	$(PY) benchmarks/gpu_check.py $(GPU_CHECK_ARGS)
+
+# README's demo numbers from a fresh `make demo` (its output kept in runs/demo/demo.log).
+readme-numbers: install
+	bash -o pipefail -c '$(MAKE) --no-print-directory demo 2>&1 | tee $(DEMO).log'
+	mv $(DEMO).log $(DEMO)/demo.log
+	$(PY) benchmarks/readme_numbers.py
 
 # `skilltransfer tasks` reads this table instead of building ~60 environments (tests check it).
 tasks-table: install
