@@ -1,7 +1,7 @@
 """The SQL agent's hyperparameters: one dataclass, read by both implementations.
 
-Defaults are the authors' MuJoCo settings (../shared/design/sql-reference.md) except where
-conf/agent/sql.yaml and conf/task_defaults/ record a measured reason to differ; the Hydra
+Defaults are the authors' MuJoCo settings (their repository's examples: 2 x 128, batch 128, lr
+3e-4, 16 particles); each family's measured departures live in conf/task_defaults/. The Hydra
 config is built from this class (`skilltransfer.schema`), so there is one set of defaults.
 """
 

@@ -1,6 +1,6 @@
 """The matrix products of the networks' layers, with the CPU's fastest fp32 kernels.
 
-Two products serve every layer (`skilltransfer.agent.networks` writes the backward pass by
+Two products serve every layer (`skilltransfer.agent.fast.networks` writes the backward pass by
 hand from them):
 
     linear(x, W, b)          y = [relu](x W^T + b)       forward, and input gradients g W

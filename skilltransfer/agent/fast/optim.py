@@ -1,8 +1,8 @@
 """Flat parameter vectors and the Adam step on them.
 
 Each network's parameters are views into one contiguous vector, with a gradient vector of the
-same layout. The hand-written backward passes (`skilltransfer.agent.networks`) write into the
-gradient's views, and one Adam step, one target copy or one Polyak average is then a handful
+same layout. The hand-written backward passes (`skilltransfer.agent.fast.networks`) write into
+the gradient's views, and one Adam step, one target copy or one Polyak average is then a handful
 of operations on whole vectors, instead of `torch.optim`'s per-step Python (parameter groups,
 device grouping, state lookups: several times the arithmetic; docs/performance.md has numbers).
 
