@@ -1,8 +1,7 @@
 """skilltransfer: pretrain maximum-entropy skills with Soft Q-Learning and transfer them."""
 
-__version__ = "0.1.0"
-
 from skilltransfer.envs import make_env
+from skilltransfer.version import __version__
 
 # Imported on first use, so that `import skilltransfer` (and the CLI) stays light: the policy
 # and training entry points pull in torch, the Gymnasium view pulls in gymnasium.

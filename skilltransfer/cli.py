@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         print(usage())
         return 0 if argv else 2
     if argv[0] in ("--version", "-V"):
-        from skilltransfer import __version__
+        from skilltransfer.version import __version__
 
         print(f"skilltransfer {__version__}")
         return 0

@@ -190,7 +190,7 @@ def control_timestep(env: Any) -> float:
 
 
 def version() -> str:
-    from skilltransfer import __version__
+    from skilltransfer.version import __version__
 
     return __version__
 
