@@ -222,9 +222,16 @@ def test_malformed_index_rows_are_one_line_errors(registry, saved, outside, caps
     failed = 0
     for argv in (["list"], ["show", "walker@v1"], ["verify"]):
         code, out, err = run_cli(capsys, "checkpoints", "--registry", root, *argv)
-        if code:
+        if argv == ["verify"] and code == 1:  # verify's own verdict: a FAILED line per version
+            assert "FAILED" in out and "Traceback" not in err, (out, err)
+            failed += 1
+        elif code:
             assert_one_line_error(code, err)
             failed += 1
+        else:  # a damaged version is skipped in one line, the others still listed
+            assert "Traceback" not in err and all(
+                line.startswith(("skipped ", "note: ")) for line in err.splitlines()
+            ), err
     try:
         save_simple(registry, "walker", 9.0)
     except UserError as error:
@@ -596,3 +603,66 @@ def test_concurrent_writers_with_periodic_saves(registry, tmp_path, outside):
     assert all(c.metadata["complete"] is True and c.metadata["step"] == saves - 1 for c in finished)
     assert all(not problems for _, problems in registry.verify())
     assert not list((registry.root / ".registry" / "previous").iterdir())
+
+
+# ------------------------------------------------------------ one damaged entry among many
+
+DAMAGES = {
+    "lone surrogate": lambda text: text.replace('"task": "multigoal"', '"task": "\\ud800"'),
+    "eval_returns object": lambda text: text.replace(
+        '"parent": null', '"parent": null, "eval_returns": {"return_mean": 1}'
+    ),
+    "utf-16": lambda text: text,  # encoded as UTF-16 below
+}
+
+
+def hand_copy(registry: Registry, version: int, damage: str) -> Path:
+    """walker@v1 copied by hand to walker/vN, its metadata.json renamed and then damaged."""
+    folder = registry.root / "walker" / f"v{version}"
+    shutil.copytree(registry.root / "walker" / "v1", folder)
+    text = (folder / "metadata.json").read_text()
+    text = DAMAGES[damage](text.replace('"version": 1', f'"version": {version}'))
+    encoding = "utf-16" if damage == "utf-16" else "utf-8"
+    (folder / "metadata.json").write_bytes(text.encode(encoding, "surrogatepass"))
+    return folder
+
+
+@pytest.mark.parametrize("damage", list(DAMAGES))
+def test_a_damaged_hand_copied_version_is_skipped_by_reindex(
+    registry, saved, outside, capsys, damage
+):
+    hand_copy(registry, 5, damage)
+    root = str(registry.root)
+    code, out, err = run_cli(capsys, "checkpoints", "--registry", root, "reindex")
+    assert code == 0, err
+    assert "index rebuilt: 3 checkpoints, 1 folders skipped" in out
+    assert len(err.splitlines()) == 1 and "walker/v5" in err, err
+    code, out, err = run_cli(capsys, "checkpoints", "--registry", root, "list")
+    assert code == 0 and "cheetah" in out and "Traceback" not in err
+    assert contents(registry) == saved
+
+
+@pytest.mark.parametrize("damage", ["lone surrogate", "eval_returns object"])
+def test_a_damaged_index_row_is_skipped_by_every_command_and_can_be_removed(
+    registry, saved, outside, capsys, damage
+):
+    """An index written before these checks may hold such a row: list, show, lineage, verify
+    and rm name it in one line each and go on with the others."""
+    folder = hand_copy(registry, 5, damage)
+    text = (folder / "metadata.json").read_bytes().decode("utf-8", "surrogatepass")
+    conn = sqlite3.connect(registry.index_path, isolation_level=None)
+    conn.execute("INSERT INTO checkpoints VALUES ('walker', 5, 1, ?, ?)", (text, "0" * 64))
+    conn.close()
+    root = ["checkpoints", "--registry", str(registry.root)]
+    code, out, err = run_cli(capsys, *root, "list")
+    assert code == 0 and "cheetah" in out and "walker" in out, (out, err)
+    assert err.count("skipped walker@v5") == 1 and "Traceback" not in err, err
+    code, _, err = run_cli(capsys, *root, "show", "walker@v5")
+    assert_one_line_error(code, err, "walker@v5 has damaged metadata")
+    code, out, err = run_cli(capsys, *root, "lineage", "walker@v2")
+    assert code == 0 and "walker@v2" in out and "Traceback" not in err, err
+    code, out, _ = run_cli(capsys, *root, "verify")
+    assert code == 1 and "FAILED  walker@v5" in out and "ok      cheetah@v1" in out
+    code, out, err = run_cli(capsys, *root, "rm", "walker@v5")
+    assert code == 0 and "removed walker@v5" in out, err
+    assert not folder.exists() and contents(registry) == saved

@@ -102,7 +102,7 @@ def _hydra_style_registry(argv: Sequence[str]) -> list[str]:
 
 
 def _list(registry: Registry, args: argparse.Namespace) -> int:
-    checkpoints = registry.list()
+    checkpoints = _readable(registry)
     if args.json:
         print(jsontext.dumps([_summary(c) for c in checkpoints]))
         return 0
@@ -128,6 +128,14 @@ def _list(registry: Registry, args: argparse.Namespace) -> int:
     print(f"\n{count} checkpoint{'s' if count != 1 else ''} in {registry.root}")
     _note_unindexed(registry)
     return 0
+
+
+def _readable(registry: Registry) -> list[Checkpoint]:
+    """The registry's readable checkpoints; each damaged one named on stderr in one line."""
+    checkpoints, damaged = registry.survey()
+    for _, reason in damaged:
+        print(f"skipped {reason}", file=sys.stderr)
+    return checkpoints
 
 
 def _note_unindexed(registry: Registry) -> None:
@@ -158,7 +166,7 @@ def _rm(registry: Registry, args: argparse.Namespace) -> int:
         print(f"no versions of {args.ref} left")
         return 0
     if "@v" not in args.ref and "/" not in args.ref and not args.ref.startswith((".", "~")):
-        versions = [f"{c.name}@v{c.version}" for c in registry.list() if c.name == args.ref]
+        versions = [f"{c.name}@v{c.version}" for c in _readable(registry) if c.name == args.ref]
         shown = ", ".join(versions) or "none"
         raise UserError(
             f"'{args.ref}' names no single version; give NAME@vN ({shown}), or --all to "
@@ -166,7 +174,7 @@ def _rm(registry: Registry, args: argparse.Namespace) -> int:
         )
     removed = registry.remove(args.ref, force=args.force)
     print(f"removed {removed.ref} ({removed.path})")
-    remaining = registry.list()
+    remaining = _readable(registry)
     versions = [f"v{c.version}" for c in remaining if c.name == removed.name]
     if versions:
         print(f"{removed.name} has {', '.join(versions)} left")
@@ -239,7 +247,7 @@ def _lineage_detail(checkpoint: Checkpoint) -> str:
 def _children_by_parent(registry: Registry) -> dict[str, list[Checkpoint]]:
     """Every registry checkpoint under the reference its metadata names as parent."""
     children: dict[str, list[Checkpoint]] = {}
-    for checkpoint in registry.list():
+    for checkpoint in _readable(registry):
         parent = checkpoint.metadata.get("parent")
         if parent:
             children.setdefault(str(parent), []).append(checkpoint)
@@ -247,16 +255,21 @@ def _children_by_parent(registry: Registry) -> dict[str, list[Checkpoint]]:
 
 
 def _descendants(
-    root: Checkpoint, children: dict[str, list[Checkpoint]], seen: set[str], depth: int = 1
+    root: Checkpoint, children: dict[str, list[Checkpoint]], seen: set[str]
 ) -> list[tuple[int, Checkpoint]]:
-    """Children, grandchildren, ... of `root`, depth first, each with its depth below it."""
+    """Children, grandchildren, ... of `root`, depth first, each with its depth below it.
+
+    Iterative: the depth is the registry's (a long chain of fine-tunes), not Python's limit.
+    """
     out: list[tuple[int, Checkpoint]] = []
-    for child in children.get(root.ref, []):
+    stack = [(1, child) for child in reversed(children.get(root.ref, []))]
+    while stack:
+        depth, child = stack.pop()
         if child.ref in seen:  # a hand-edited cycle
             continue
         seen.add(child.ref)
         out.append((depth, child))
-        out += _descendants(child, children, seen, depth + 1)
+        stack += [(depth + 1, grandchild) for grandchild in reversed(children.get(child.ref, []))]
     return out
 
 

@@ -27,6 +27,8 @@ METADATA_FILE = "metadata.json"
 # Far above any SQL network (a few MB) and far below what would exhaust a machine's memory.
 MAX_WEIGHTS_BYTES = 4 << 30
 MAX_METADATA_BYTES = 64 << 20
+# Far deeper than any metadata skilltransfer writes (about 6 levels).
+MAX_JSON_DEPTH = 64
 
 
 class UnsafeFile(Exception):
@@ -95,15 +97,88 @@ def hash_regular(path: Path, limit: int, expected_size: int | None = None) -> st
     return digest.hexdigest()
 
 
-def parse_metadata(data: bytes) -> dict[str, Any]:
-    """metadata.json's bytes as a dict; UnsafeFile if it is not a JSON object."""
+def decode_text(data: bytes, what: str) -> str:
+    """`data` as text, strictly UTF-8: the one decoder for the text files skilltransfer reads.
+
+    UTF-8 proper never encodes a surrogate, so a lone one (which no printer can encode) is
+    refused here too, as is any other byte sequence that is not UTF-8 (UTF-16, Latin-1).
+    """
     try:
-        metadata = json.loads(data)
+        return data.decode("utf-8", errors="strict")
+    except UnicodeDecodeError as error:
+        raise UnsafeFile(f"{what} is not UTF-8 text (bad byte at offset {error.start})") from None
+
+
+def check_json_tree(value: Any, what: str, max_depth: int = MAX_JSON_DEPTH) -> None:
+    """UnsafeFile if parsed JSON nests deeper than `max_depth` or holds a string with a lone
+    surrogate (JSON's "\\ud800" escape decodes to one; printing it would fail later).
+
+    Iterative, so that the depth, which comes from the file, never meets Python's recursion
+    limit; later code that walks metadata recursively may rely on this bound.
+    """
+    stack: list[tuple[Any, int]] = [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, str):
+            if not _encodable(item):
+                raise UnsafeFile(f"{what} holds a lone surrogate (not text) in {item[:40]!r}")
+        elif isinstance(item, dict | list):
+            if depth >= max_depth:
+                raise UnsafeFile(f"{what} nests deeper than {max_depth} levels")
+            children = [*item.keys(), *item.values()] if isinstance(item, dict) else item
+            stack.extend((child, depth + 1) for child in children)
+
+
+def _encodable(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
+# Fields the registry and its listings read, with the JSON types they must have when present.
+_FIELD_TYPES: dict[str, tuple[type, ...]] = {
+    "name": (str,),
+    "version": (int,),
+    "task": (str,),
+    "parent": (str, type(None)),
+    "created": (str,),
+    "eval_returns": (list,),
+}
+
+
+def parse_metadata(data: bytes) -> dict[str, Any]:
+    """metadata.json's bytes as a dict; UnsafeFile saying why if they are not UTF-8 JSON, not
+    an object, or give a field the registry reads the wrong type."""
+    text = decode_text(data, METADATA_FILE)
+    try:
+        metadata = json.loads(text)
     except (ValueError, RecursionError):  # RecursionError: absurdly deep nesting
         raise UnsafeFile(f"{METADATA_FILE} is not valid JSON") from None
     if not isinstance(metadata, dict):
         raise UnsafeFile(f"{METADATA_FILE} is not a JSON object")
+    check_json_tree(metadata, METADATA_FILE)
+    for key, types in _FIELD_TYPES.items():
+        value = metadata.get(key)
+        if key in metadata and (not isinstance(value, types) or isinstance(value, bool)):
+            expected = " or ".join(_json_kind_of(t) for t in types)
+            raise UnsafeFile(f"{METADATA_FILE}: {key!r} is {_json_kind(value)}, not {expected}")
+    evals = metadata.get("eval_returns", [])
+    if not all(isinstance(row, dict) for row in evals):
+        raise UnsafeFile(f"{METADATA_FILE}: 'eval_returns' holds something other than objects")
     return metadata
+
+
+_KIND_NAMES = {dict: "an object", list: "a list", str: "a string", bool: "a boolean"}
+
+
+def _json_kind_of(kind: type) -> str:
+    return "null" if kind is type(None) else _KIND_NAMES.get(kind, "an integer")
+
+
+def _json_kind(value: Any) -> str:
+    return "null" if value is None else _KIND_NAMES.get(type(value), "a number")
 
 
 def read_metadata(folder: Path) -> tuple[bytes, dict[str, Any]]:

@@ -28,6 +28,7 @@ from skilltransfer.registry.folder import (
     METADATA_FILE,
     UnsafeFile,
     check_folder,
+    decode_text,
     is_real_dir,
     metadata_sha256,
     read_metadata,
@@ -195,7 +196,7 @@ def folder_row(name: str, version: int, folder: Path) -> Row:
             f"its {METADATA_FILE} names {metadata.get('name')!r} "
             f"version {metadata.get('version')!r}"
         )
-    return Row(name, version, 1, data.decode("utf-8"), sha256(data))
+    return Row(name, version, 1, decode_text(data, METADATA_FILE), sha256(data))
 
 
 def adoptable_row(name: str, version: int, folder: Path) -> Row:

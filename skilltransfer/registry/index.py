@@ -32,6 +32,10 @@ REINDEX_HINT = "rebuild it from the checkpoint folders with `skilltransfer check
 _COLUMNS = "name, version, revision, metadata, metadata_sha256"
 
 
+class DamagedEntry(UserError):
+    """One indexed version whose metadata cannot be read; the others are still usable."""
+
+
 @dataclass(frozen=True)
 class Row:
     """One index row: what the registry vouches for."""
@@ -45,11 +49,13 @@ class Row:
     def metadata(self) -> dict[str, Any]:
         """The metadata.json this row vouches for; a UserError naming `reindex` if unreadable."""
         try:
-            return parse_metadata(self.metadata_text.encode())
-        except UnsafeFile:
-            raise UserError(
-                f"the registry index holds unreadable metadata for {self.name}@v{self.version}; "
-                + REINDEX_HINT
+            # surrogatepass: a lone surrogate reaches the strict decoder, which names it
+            return parse_metadata(self.metadata_text.encode("utf-8", "surrogatepass"))
+        except UnsafeFile as problem:
+            raise DamagedEntry(
+                f"{self.name}@v{self.version} has damaged metadata ({problem}); "
+                f"remove it (checkpoints rm {self.name}@v{self.version}) or repair its folder "
+                "and `skilltransfer checkpoints reindex`"
             ) from None
 
 

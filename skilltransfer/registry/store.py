@@ -59,7 +59,7 @@ from skilltransfer.registry.housekeeping import (
     rows_from_folders,
     version_folder,
 )
-from skilltransfer.registry.index import REINDEX_HINT, Index, Row
+from skilltransfer.registry.index import REINDEX_HINT, DamagedEntry, Index, Row
 from skilltransfer.registry.references import (
     NAME_RE,
     Checkpoint,
@@ -165,7 +165,7 @@ class Registry:
 
         A checkpoint that other checkpoints name as their parent is refused unless `force`.
         """
-        checkpoint = self.resolve(ref)
+        checkpoint = self.resolve(ref, damaged_ok=True)  # a damaged version can be removed
         if not self._indexed(checkpoint):
             raise UserError(
                 f"'{ref}' is a folder outside the registry at {self.root}; "
@@ -212,11 +212,12 @@ class Registry:
 
     # ----------------------------------------------------------------------------- reading
 
-    def resolve(self, ref: str) -> Checkpoint:
+    def resolve(self, ref: str, *, damaged_ok: bool = False) -> Checkpoint:
         """Find the checkpoint a reference names: NAME (latest), NAME@vN, NAME@latest or a path.
 
         A reference is a path if it contains a path separator or starts with '.' or '~'; write
-        ./NAME for a folder in the current directory. Raises UserError naming the reference.
+        ./NAME for a folder in the current directory. Raises UserError naming the reference
+        (`damaged_ok`: a version with damaged metadata comes back with empty metadata).
         """
         parsed = parse_ref(ref)
         if isinstance(parsed, Path):
@@ -233,7 +234,12 @@ class Registry:
             row = self._index.fetch(conn, name, version)
             if row is None:
                 raise self._index.not_found(conn, name, version, action="find", ref=ref)
-        return self._checkpoint_from_row(row)
+        try:
+            return self._checkpoint_from_row(row)
+        except DamagedEntry:
+            if not damaged_ok:
+                raise
+            return self._checkpoint(row.name, row.version, {})
 
     def load(self, ref: str) -> tuple[dict[str, torch.Tensor], Checkpoint]:
         """Verify every hash of a checkpoint, then return its tensors (on the CPU) and itself.
@@ -267,16 +273,31 @@ class Registry:
         return tensors, checkpoint
 
     def list(self) -> builtins.list[Checkpoint]:
-        """Every checkpoint in the index, by name then version. Reads the index only."""
+        """Every readable checkpoint in the index, by name then version (see `survey`)."""
+        return self.survey()[0]
+
+    def survey(self) -> tuple[builtins.list[Checkpoint], builtins.list[tuple[Checkpoint, str]]]:
+        """(every readable checkpoint in the index, each damaged version with why).
+
+        One version with damaged metadata never hides the others: it is left out of the
+        first list and given, with empty metadata, in the second. Reads the index only.
+        """
         with self._reading() as conn:
             if conn is None:
-                return []
+                return [], []
             rows = self._index.fetch_all(conn)
-        return [self._checkpoint_from_row(row) for row in rows]
+        found, damaged = [], []
+        for row in rows:
+            try:
+                found.append(self._checkpoint_from_row(row))
+            except DamagedEntry as problem:
+                damaged.append((self._checkpoint(row.name, row.version, {}), str(problem)))
+        return found, damaged
 
     def unindexed(self) -> builtins.list[Path]:
         """Checkpoint folders on disk that the index does not list (`reindex` adds them)."""
-        known = {(c.name, c.version) for c in self.list()}
+        found, damaged = self.survey()
+        known = {(c.name, c.version) for c in found} | {(c.name, c.version) for c, _ in damaged}
         return [f for n, v, f in checkpoint_folders(self.root) if (n, v) not in known]
 
     def lineage(self, ref: str) -> builtins.list[Checkpoint]:
@@ -302,8 +323,11 @@ class Registry:
         self, ref: str | None = None
     ) -> builtins.list[tuple[Checkpoint, builtins.list[str]]]:
         """Re-hash one checkpoint, or all indexed ones; per checkpoint, its problems (empty: ok)."""
-        targets = [self.resolve(ref)] if ref is not None else self.list()
-        results = []
+        if ref is not None:
+            targets, damaged = [self.resolve(ref)], []
+        else:
+            targets, damaged = self.survey()
+        results = [(checkpoint, [reason]) for checkpoint, reason in damaged]
         for checkpoint in targets:
             checkpoint, problems, _ = self._read_verified(checkpoint, keep_weights=False)
             results.append((checkpoint, problems))
