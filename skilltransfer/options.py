@@ -9,6 +9,7 @@ work starts.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Iterator, Sequence
 from typing import Any
 
@@ -79,9 +80,27 @@ def fields_of(config: Any, prefix: str = "") -> Iterator[tuple[str, Any, dict, A
             yield key, value, dict(f.metadata), default
 
 
+# The largest integer SQLite, torch and JSON readers elsewhere all take (int64).
+INT64_MAX = 2**63 - 1
+
+
+def _unrepresentable(value: Any) -> str | None:
+    """Why a number cannot be used at all, whatever its key's bounds: NaN and infinities
+    compare false with every bound, and integers beyond int64 overflow their consumers."""
+    for item in value if isinstance(value, list | tuple) else [value]:
+        if isinstance(item, float) and not math.isfinite(item):
+            return "is not a finite number"
+        if isinstance(item, int) and not isinstance(item, bool) and abs(item) > INT64_MAX:
+            return f"does not fit in 64 bits (|value| <= {INT64_MAX})"
+    return None
+
+
 def check_ranges(config: Any) -> None:
-    """ValueError naming the first key whose value is out of its range."""
+    """ValueError naming the first key whose value is out of its range or not a usable number."""
     for key, value, meta, _ in fields_of(config):
+        why = _unrepresentable(value)
+        if why is not None:
+            raise ValueError(f"{key}={value} {why}")
         if out_of_range(value, meta):
             shown = "[]" if value == [] else value
             raise ValueError(f"{key}={shown} is out of range; valid: {describe_range(meta)}")

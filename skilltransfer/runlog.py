@@ -28,6 +28,19 @@ EVAL_FIELDS = [
 ]
 
 
+def require_tensorboard() -> type:
+    """TensorBoard's SummaryWriter; a UserError saying how to install it if it is missing
+    (a run asking for it checks this before its first step)."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        raise UserError(
+            "tensorboard=true needs the tensorboard package: "
+            "pip install 'skilltransfer[tensorboard]' (or leave tensorboard=false)"
+        ) from None
+    return SummaryWriter
+
+
 class _Csv:
     def __init__(self, path: Path, fields: list[str]) -> None:
         self.fields = fields
@@ -74,14 +87,7 @@ class RunLog:
         self._start = time.perf_counter()
         self.tb = None
         if tensorboard:
-            try:
-                from torch.utils.tensorboard import SummaryWriter
-            except ImportError:
-                raise UserError(
-                    "tensorboard=true needs the tensorboard package: "
-                    "pip install 'skilltransfer[tensorboard]'"
-                ) from None
-            self.tb = SummaryWriter(str(run_dir / "tensorboard"))
+            self.tb = require_tensorboard()(str(run_dir / "tensorboard"))
 
     def advance(self, env_steps: int) -> None:
         if self.bar is not None:

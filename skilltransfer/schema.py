@@ -19,6 +19,10 @@ from skilltransfer.options import option
 
 TRANSFERS = ("all", "sampler", "q")
 DEVICES_HELP = "cpu | cuda | cuda:N | auto (CUDA when available)"
+# Runs derive seeds from `seed`: the evaluation env's seed + 10000, q_recentre's + 20000,
+# compare-transfer's seed + i per run. numpy and dm_control take seeds below 2**32, so seeds
+# stay below 2**31, leaving room for every offset.
+SEED_LIMIT = 2**31
 REGISTRY_HELP = "registry root; else $SKILLTRANSFER_REGISTRY, else ./checkpoints"
 
 
@@ -53,7 +57,7 @@ class TrainCommon:
     """Keys shared by pretrain, finetune and compare-transfer's runs."""
 
     task: str = option(MISSING, "task name (see `skilltransfer tasks`)")
-    seed: int = option(0, "seed of the agent, the replay and the environments", ge=0)
+    seed: int = option(0, "seed of the agent, the replay and the environments", ge=0, lt=SEED_LIMIT)
     steps: int = option(10_000, "environment steps", ge=1)
     registry: str | None = option(None, REGISTRY_HELP)
     device: str = option("cpu", DEVICES_HELP)
@@ -114,12 +118,12 @@ class CompareJobConfig(CompareRunKeys):
 @dataclass
 class ReportSection:
     reps: int = option(2000, "bootstrap resamples", ge=1)
-    seed: int = option(0, "bootstrap seed", ge=0)
+    seed: int = option(0, "bootstrap seed", ge=0, lt=SEED_LIMIT)
 
 
 @dataclass
 class CompareConfig(CompareRunKeys):
-    seeds: int = option(3, "seeds per arm: seed, seed + 1, ...", ge=1)
+    seeds: int = option(3, "seeds per arm: seed, seed + 1, ...", ge=1, le=10_000)
     jobs: int = option(0, "parallel runs; 0 = one per core (capped by the number of runs)", ge=0)
     scratch: bool = option(
         True, "run the from-scratch arm (false: transferred arms only, to combine with --runs)"
@@ -150,7 +154,7 @@ class EvaluateRollouts:
 @dataclass
 class EvaluateConfig:
     task: str = option(MISSING, "task to evaluate on (default: the checkpoint's own task)")
-    seed: int = option(0, "environment and policy seed", ge=0)
+    seed: int = option(0, "environment and policy seed", ge=0, lt=SEED_LIMIT)
     episodes: int = option(10, "episodes", ge=1)
     deterministic: bool = option(False, "freeze the noise; stochastic shows every mode")
     registry: str | None = option(None, REGISTRY_HELP)

@@ -363,3 +363,46 @@ def test_an_os_error_anywhere_in_a_command_is_one_line(workdir, capsys, outside,
     monkeypatch.setattr(tasks, "main", disk_full)
     code, _, err = run_cli(capsys, "tasks")
     assert_one_line_error(code, err, "No space left on device", "x.csv")
+
+
+# ------------------------------------------------- every check before step 1, folder as found
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["name=notes.txt"], "notes.txt is not a folder"),
+        (["seed=4294967295"], "seed=4294967295 is out of range"),
+        ([f"seed={2**31 - 1 + 1}"], "valid: >= 0 and < 2.14748e+09"),
+        (["agent.alpha=nan"], "agent.alpha=nan is not a finite number"),
+        (["agent.q_lr=inf"], "agent.q_lr=inf is not a finite number"),
+        (["steps=99999999999999999999"], "does not fit in 64 bits"),
+        (["tensorboard=true"], "tensorboard=true needs the tensorboard package"),
+        (["device=cuda:0", "threads=1"], "no CUDA device"),  # refused inside the trainer
+    ],
+    ids=[
+        "file at NAME",
+        "seed 2**32-1",
+        "seed 2**31",
+        "nan",
+        "inf",
+        "huge int",
+        "tensorboard",
+        "no cuda",
+    ],
+)
+def test_a_refused_run_leaves_its_run_folder_as_it_found_it(
+    workdir, capsys, outside, monkeypatch, args, fragment
+):
+    registry = workdir / "checkpoints"
+    registry.mkdir()
+    (registry / "notes.txt").write_text("mine\n")
+    monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", None)  # as if not installed
+    started = time.monotonic()
+    code, _, err = pretrain(capsys, "steps=100000", "hydra.run.dir=r", *args)
+    assert_one_line_error(code, err, fragment)
+    assert time.monotonic() - started < 30  # refused at once, not after 100000 steps
+    assert not (workdir / "r").exists()
+    assert (registry / "notes.txt").read_text() == "mine\n"
+    code, _, err = pretrain(capsys, "steps=60", "hydra.run.dir=r", "name=notes")  # the retry
+    assert code == 0, err

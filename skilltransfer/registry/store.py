@@ -56,6 +56,7 @@ from skilltransfer.registry.housekeeping import (
     adoptable_row,
     checkpoint_folders,
     delete,
+    require_real_dir_or_absent,
     rows_from_folders,
     version_folder,
 )
@@ -159,6 +160,22 @@ class Registry:
         with self._index.connect(create=True) as conn:
             assert conn is not None
             self._index.fetch_all(conn)  # a damaged index fails here, naming `reindex`
+
+    def check_can_save(self, name: str, version: int | None = None) -> None:
+        """Raise UserError now if saving `name` (into version `version`, or a new one) would
+        fail: a bad name, an unwritable registry, or something other than a writable folder
+        at NAME or NAME/vN. Training calls this before its first step."""
+        check_name(name)
+        self.check_writable()
+        folder = self.root / name
+        places = [folder] if version is None else [folder, self._folder(name, version)]
+        for place in places:
+            require_real_dir_or_absent(place)
+            if os.path.lexists(place) and not os.access(place, os.W_OK | os.X_OK):
+                raise UserError(
+                    f"cannot save {name}: {place} in the registry is not writable "
+                    "(give it write permission, or choose another name=)"
+                )
 
     def remove(self, ref: str, *, force: bool = False) -> Checkpoint:
         """Delete a checkpoint from the index and the disk; its version number is not reused.

@@ -9,6 +9,8 @@ the ones its config implies, before any of them reaches the agent.
 
 from __future__ import annotations
 
+import os
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +18,8 @@ import torch
 
 from skilltransfer.agent.config import SQLConfig
 from skilltransfer.errors import UserError
-from skilltransfer.registry import Checkpoint, Registry, check_name
+from skilltransfer.registry import Checkpoint, Registry
+from skilltransfer.runlog import require_tensorboard
 
 # An optimiser part is named for its network: "q_optim" holds Adam moments of "q"'s parameters.
 _OPTIM_SUFFIX = "_optim"
@@ -33,10 +36,34 @@ def check_run_folder(run_dir: Path) -> None:
         )
 
 
-def check_can_save(registry: Registry, name: str) -> None:
-    """The checkpoint name is valid and the registry takes a save: checked before step 1."""
-    check_name(name)
-    registry.check_writable()
+def preflight(cfg: Any, name: str, version: int | None = None) -> None:
+    """What a run needs only at its end or along the way, checked before its first step: the
+    name, a writable registry with room for NAME (and NAME/vN, a version it continues), and
+    the optional packages it asks for. (Seeds and finite values are config ranges, refused
+    when the config is composed.)"""
+    Registry(getattr(cfg, "registry", None)).check_can_save(name, version)
+    if getattr(cfg, "tensorboard", False):
+        require_tensorboard()
+
+
+def run_folder_entries(run_dir: Path) -> set[str] | None:
+    """What a run folder holds before a run writes to it (None: it does not exist yet)."""
+    return set(os.listdir(run_dir)) if run_dir.is_dir() else None
+
+
+def undo_run_folder(run_dir: Path, before: set[str] | None) -> None:
+    """Take back what a run refused before its first step wrote to its run folder, so that the
+    corrected command can run there. Only entries it created go: the folder was checked
+    fresh (`check_run_folder`), and anything that was there before stays."""
+    if before is None:
+        shutil.rmtree(run_dir, ignore_errors=True)
+        return
+    for entry in set(os.listdir(run_dir)) - before if run_dir.is_dir() else ():
+        path = run_dir / entry
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
 
 
 def require_training_metadata(checkpoint: Checkpoint, *, resume: bool = False) -> None:

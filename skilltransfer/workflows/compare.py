@@ -42,6 +42,7 @@ from skilltransfer.provenance import provenance
 from skilltransfer.registry import WEIGHTS_FILE, Checkpoint
 from skilltransfer.report import build_report, few_seeds_warning, find_runs, group_by_arm
 from skilltransfer.report.runs import code_state_of
+from skilltransfer.schema import SEED_LIMIT
 from skilltransfer.workflows.arguments import split_from
 from skilltransfer.workflows.checks import check_run_folder
 from skilltransfer.workflows.finetune import TRANSFER_PARTS, prepare, transfer_variant
@@ -81,7 +82,6 @@ def run_job(cfg: DictConfig) -> str:
     so that versions count repetitions of one (arm, seed), not the order runs finished in.
     """
     run_dir = Path(HydraConfig.get().runtime.output_dir)
-    save_config(cfg, run_dir)
     role, ref = split_role(cfg.arm)
     label = {"scratch": "scratch", "frozen": f"frozen {ref}"}.get(role, f"from {ref}")
     with prefixed_stderr(f"[{label} seed {cfg.seed}] "):
@@ -92,6 +92,7 @@ def run_job(cfg: DictConfig) -> str:
         init = prepare(ref, cfg, overrides=list(HydraConfig.get().overrides.task))
         source = init.reference
         if role == "frozen":
+            save_config(cfg, run_dir)  # a training run's `train` saves it
             return run_frozen(cfg, run_dir, init)
         variant = transfer_variant(cfg)
         arm = "+".join([arm_label(init.checkpoint, source), *variant])  # cheetah-any@v1+q_recentre
@@ -184,6 +185,11 @@ def main(argv: list[str]) -> int:
         )
     if cfg.seeds < 1:
         raise UserError(f"seeds={cfg.seeds}: need at least one seed per arm")
+    if cfg.seed + cfg.seeds > SEED_LIMIT:  # each run's seed must pass the run's own check
+        raise UserError(
+            f"seed={cfg.seed} with seeds={cfg.seeds} gives runs seeds up to "
+            f"{cfg.seed + cfg.seeds - 1}; valid: seed + seeds <= {SEED_LIMIT}"
+        )
     # Check every source against the task before anything trains; record exact versions.
     sources = [prepare(ref, cfg.copy(), overrides).reference for ref in refs]
     controls = [prepare(ref, cfg.copy(), overrides).reference for ref in cfg.controls]

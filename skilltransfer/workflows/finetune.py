@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from omegaconf import DictConfig
 
-from skilltransfer.config import load_config, save_config
+from skilltransfer.config import load_config
 from skilltransfer.envs import ObservationFlattener, make_env
 from skilltransfer.errors import UserError
 from skilltransfer.registry import WEIGHTS_FILE, Checkpoint, Registry
@@ -88,6 +88,5 @@ def run(ref: str, overrides: list[str]) -> Checkpoint:
     cfg, run_dir = load_config("finetune", overrides)
     check_run_folder(run_dir)
     init = prepare(ref, cfg, overrides)
-    save_config(cfg, run_dir)
     source = init.reference
     return train(cfg, run_dir, name=cfg.name or cfg.task, arm=source, init=init, parent=source)

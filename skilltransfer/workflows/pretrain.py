@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from skilltransfer.config import load_config, save_config, saved_config
+from skilltransfer.config import load_config, saved_config
 from skilltransfer.envs import catalog
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry
@@ -56,7 +56,6 @@ def run(overrides: list[str]) -> Checkpoint:
     if cfg.resume:
         cfg, init = resume(cfg, overrides)
         name, parent = init.checkpoint.name, init.checkpoint.metadata.get("parent")
-    save_config(cfg, run_dir)
     return train(cfg, run_dir, name=name, init=init, resume=init is not None, parent=parent)
 
 

@@ -24,7 +24,7 @@ from omegaconf import DictConfig
 from skilltransfer.agent import make_agent, resolve_impl
 from skilltransfer.agent.fast.allocator import keep_freed_memory
 from skilltransfer.agent.recentre import bellman_shift, shift_q_
-from skilltransfer.config import to_typed
+from skilltransfer.config import save_config, to_typed
 from skilltransfer.diagnostics import evaluation_diagnostics
 from skilltransfer.envs import ObservationFlattener, make_env, task_info
 from skilltransfer.episodes import run_episode
@@ -35,11 +35,13 @@ from skilltransfer.registry.folder import UnsafeFile, write_atomic
 from skilltransfer.replay import REPLAY_FILE, ReplayBuffer
 from skilltransfer.rollouts import RolloutLogger
 from skilltransfer.runlog import RunLog
-from skilltransfer.schema import TrainCommon
+from skilltransfer.schema import SEED_LIMIT, TrainCommon
 from skilltransfer.workflows.checks import (
-    check_can_save,
     load_agent_state,
+    preflight,
     require_training_metadata,
+    run_folder_entries,
+    undo_run_folder,
 )
 from skilltransfer.workflows.signals import StopSignals
 
@@ -56,6 +58,8 @@ TRAIN_FIELDS = [
 ]
 EVAL_SEED_OFFSET = 10_000
 RECENTRE_SEED_OFFSET = 20_000  # the value samples of q_recentre: not the agent's stream
+# every derived seed stays within what numpy and dm_control take (schema.SEED_LIMIT says why)
+assert SEED_LIMIT + max(EVAL_SEED_OFFSET, RECENTRE_SEED_OFFSET) < 2**32
 
 
 class NonFiniteError(RuntimeError):
@@ -150,14 +154,21 @@ def train(
 ) -> Checkpoint:
     """Train on `cfg.task` for `cfg.steps` env steps; save to the registry as `name`.
 
-    The name and the registry are checked before anything trains. SIGINT or SIGTERM stops the
-    run at the next step: it saves an incomplete checkpoint, says how to resume, and raises
-    KeyboardInterrupt.
+    Everything the run needs is checked before anything trains (`preflight`); a run refused
+    before its first step leaves its run folder as it found it. The config is saved in the run
+    folder. SIGINT or SIGTERM stops the run at the next step or evaluation episode: it saves an
+    incomplete checkpoint, says how to resume, and raises KeyboardInterrupt.
     """
-    check_can_save(Registry(getattr(cfg, "registry", None)), name)
-    trainer = Trainer(
-        cfg, run_dir, name=name, arm=arm, init=init, resume=resume, parent=parent, role=role
-    )
+    preflight(cfg, name, init.checkpoint.version if init is not None and init.in_place else None)
+    before = run_folder_entries(run_dir)
+    try:
+        save_config(cfg, run_dir)
+        trainer = Trainer(
+            cfg, run_dir, name=name, arm=arm, init=init, resume=resume, parent=parent, role=role
+        )
+    except BaseException:
+        undo_run_folder(run_dir, before)
+        raise
     try:
         checkpoint = trainer.run()
     except NonFiniteError as error:
