@@ -406,3 +406,63 @@ def test_a_refused_run_leaves_its_run_folder_as_it_found_it(
     assert (registry / "notes.txt").read_text() == "mine\n"
     code, _, err = pretrain(capsys, "steps=60", "hydra.run.dir=r", "name=notes")  # the retry
     assert code == 0, err
+
+
+# ------------------------------------------------------- signals honoured during evaluations
+
+LONG_EVAL = ["eval.episodes=100000", "agent.hidden=[4]", "rollouts.eval=false", "threads=1"]
+
+
+def stop_when(proc: subprocess.Popen, ready: str, timeout: float = 60.0) -> tuple[str, float]:
+    """Send SIGTERM once a line starting with `ready` is on stderr (plus a moment, to be well
+    inside what follows); (all of stderr, seconds from the signal to the exit)."""
+    assert proc.stderr is not None
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if line.startswith(ready):
+            break
+    time.sleep(1.0)
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    try:
+        rest = proc.stderr.read()
+        proc.wait(timeout=timeout)
+    finally:
+        proc.kill()
+    return "".join(lines) + rest, time.monotonic() - sent
+
+
+def child(*argv: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "skilltransfer.cli", *argv],
+        stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )  # fmt: skip
+
+
+def test_sigterm_during_a_long_evaluation_in_pretrain_saves_within_seconds(workdir, outside):
+    proc = child("pretrain", "task=multigoal", "steps=100", "name=ev", "hydra.run.dir=r",
+                 *TINY, *LONG_EVAL)  # fmt: skip
+    err, took = stop_when(proc, "agent:")  # the step-0 evaluation starts right after this line
+    assert proc.returncode == 130 and took < 5, (took, err)
+    assert "Traceback" not in err
+    assert "SIGTERM at step 0: saved ev@v1 (incomplete); resume with:" in err, err
+    assert Registry().resolve("ev@v1").metadata["complete"] is False
+
+
+def test_sigterm_during_evaluate_ends_within_seconds(pretrained, outside):
+    proc = child("evaluate", "--from", "base", "episodes=100000", "threads=1", "figure=false",
+                 "hydra.run.dir=e")  # fmt: skip
+    deadline = time.monotonic() + 60
+    while not (pretrained / "e" / "run.json").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    try:
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    took = time.monotonic() - sent
+    assert proc.returncode == 130 and took < 5, (took, err)
+    assert "SIGTERM after " in err and "Traceback" not in err, err

@@ -12,6 +12,8 @@ JSON object and nothing else.
 
 from __future__ import annotations
 
+import contextlib
+import sys
 from collections import Counter
 
 import numpy as np
@@ -28,6 +30,7 @@ from skilltransfer.registry import Registry
 from skilltransfer.rollouts import RolloutLogger
 from skilltransfer.workflows.arguments import split_from
 from skilltransfer.workflows.checks import check_run_folder
+from skilltransfer.workflows.signals import StopSignals
 from skilltransfer.workflows.skill_agent import evaluated_settings_line
 from skilltransfer.workflows.train import (
     check_compatible,
@@ -78,8 +81,15 @@ def main(argv: list[str]) -> int:
     tracked = tracker(task_info(cfg.task).family)  # None: the task defines no planar position
     track = (lambda: tracked.position(env)) if tracked is not None else None
     results = []
-    try:
+    with StopSignals() as stop, contextlib.closing(recorder):
         for episode in range(cfg.episodes):
+            if stop.received:  # honoured between episodes, within one episode's time
+                print(
+                    f"{stop.received} after {episode} of {cfg.episodes} episodes: their "
+                    f"rollouts are in {run_dir}; no summary written (run again to evaluate)",
+                    file=sys.stderr,
+                )
+                raise KeyboardInterrupt
             results.append(
                 run_episode(
                     env,
@@ -91,8 +101,6 @@ def main(argv: list[str]) -> int:
                     track=track,
                 )
             )
-    finally:
-        recorder.close()
 
     returns = [r.return_ for r in results]
     summary = {

@@ -95,13 +95,14 @@ def resume(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, Initialis
         if any(o.startswith("steps=") for o in overrides):
             stored.steps = cfg.steps
     done, finished = int(meta["env_steps"]), meta.get("complete") is True
-    if int(stored.steps) <= done:
-        if finished:
-            raise UserError(
-                f"{checkpoint.ref} finished its {done} steps; give steps=N above {done} to "
-                "continue it into a new version (the finished one is kept as it is)"
-            )
-        raise UserError(f"steps={stored.steps} is not above the {done} steps {checkpoint.ref} did")
+    if finished and int(stored.steps) <= done:
+        raise UserError(
+            f"{checkpoint.ref} finished its {done} steps; give steps=N above {done} to "
+            "continue it into a new version (the finished one is kept as it is)"
+        )
+    # equal: stopped during its last evaluations, which the resumed run does again
+    if int(stored.steps) < done:
+        raise UserError(f"steps={stored.steps} is below the {done} steps {checkpoint.ref} did")
     init = Initialisation(
         tensors,
         meta["agent_extra"],

@@ -10,10 +10,16 @@ from typing import Any
 _NAMES: dict[int, str] = {int(signal.SIGINT): "SIGINT", int(signal.SIGTERM): "SIGTERM"}
 
 
+class Stopped(Exception):
+    """Raised at a consistent point (between steps or evaluation episodes) once a stop signal
+    was received; the run saves what it has there."""
+
+
 class StopSignals:
     """While active, the first SIGINT or SIGTERM only sets `received` (the signal's name).
 
-    The training loop checks it once per step and stops there, at a consistent point; a second
+    The training loop checks it once per step, evaluations once per episode (`check`), and
+    stop there, at a consistent point; a second
     signal raises KeyboardInterrupt at once, for a user who will not wait for the save. Outside
     the main thread (where handlers cannot be installed) signals keep their usual effect.
     """
@@ -32,6 +38,11 @@ class StopSignals:
         for number, handler in self._previous.items():
             signal.signal(number, handler)
         self._previous.clear()
+
+    def check(self) -> None:
+        """Raise Stopped if a stop signal arrived: long loops call this between items."""
+        if self.received is not None:
+            raise Stopped(self.received)
 
     def _handle(self, number: int, frame: FrameType | None) -> None:
         if self.received is not None:

@@ -43,7 +43,7 @@ from skilltransfer.workflows.checks import (
     run_folder_entries,
     undo_run_folder,
 )
-from skilltransfer.workflows.signals import StopSignals
+from skilltransfer.workflows.signals import Stopped, StopSignals
 
 TRAIN_FIELDS = [
     "env_steps",
@@ -230,6 +230,7 @@ class Trainer:
         self.final_episodes = int(getattr(cfg, "final_episodes", 0))
 
         self.env_steps, self.episodes, self.version = 0, 0, None
+        self.stop: StopSignals | None = None  # set while `run` or `run_frozen` listens
         self.eval_history: list[dict] = []
         self.resumed_from: str | None = None
         if init is not None:
@@ -295,30 +296,44 @@ class Trainer:
     # The loop -----------------------------------------------------------------------------
     def run(self) -> Checkpoint:
         with StopSignals() as stop:
-            self.train_until(stop)
-            if stop.received:
+            self.stop = stop
+            try:
+                self.train_until(stop)
+                stop.check()
+                self.close_window()
+                self.evaluate()
+                self.final_evaluation()
+            except Stopped:
+                # between steps or evaluation episodes: the weights are those of env_steps (an
+                # interrupted evaluation is dropped; the resumed run evaluates again)
                 self.close_window()  # never save weights that produced a NaN
                 checkpoint = self.save(final=False)
                 self.log.write(
                     f"{stop.received} at step {self.env_steps}: saved {checkpoint.ref} "
                     f"(incomplete); resume with: skilltransfer pretrain resume={checkpoint.ref}"
                 )
-                raise KeyboardInterrupt
-            self.close_window()
-            self.evaluate()
-            self.final_evaluation()
+                raise KeyboardInterrupt from None
             return self.save(final=True)
 
     def run_frozen(self) -> None:
         """The loaded policy, never updated, evaluated where a training run would evaluate
         (step 0, every `eval.interval` steps, the end) and then as a final evaluation: the
         same evaluation environment, episode count and episode order as a trained arm's."""
-        points = [*range(0, self.total_steps, self.eval_interval), self.total_steps]
-        for step in points:
-            self.env_steps = step
-            self.log.advance(step)
-            self.evaluate()
-        self.final_evaluation()
+        points = range(0, self.total_steps + self.eval_interval, self.eval_interval)
+        with StopSignals() as stop:
+            self.stop = stop
+            try:
+                for step in points:
+                    self.env_steps = min(step, self.total_steps)
+                    self.log.advance(self.env_steps)
+                    self.evaluate()
+                self.final_evaluation()
+            except Stopped:
+                self.log.write(
+                    f"{stop.received} during the frozen evaluation at step {self.env_steps}: "
+                    f"nothing to save (no checkpoint); run folder {self.run_dir}"
+                )
+                raise KeyboardInterrupt from None
         self.run_info["eval_returns"] = self.eval_history
         _write_json(self.run_dir / "run.json", self.run_info)
         self.log.write(f"frozen: evaluated at {len(points)} points; run folder {self.run_dir}")
@@ -403,17 +418,21 @@ class Trainer:
         evaluation rollouts, numbered on from the previous ones)."""
         deterministic = bool(self.cfg.eval.deterministic)
         first = len(self.eval_history) * self.cfg.eval.episodes  # unique episode numbers
-        return [
-            run_episode(
-                self.eval_env,
-                self.flatten,
-                lambda o: self.agent.act(o, deterministic=deterministic),
-                self.eval_recorder,
-                episode=first + i,
-                tag="eval",
+        episodes = []
+        for i in range(count):
+            if self.stop is not None:
+                self.stop.check()  # a stop signal is honoured between episodes
+            episodes.append(
+                run_episode(
+                    self.eval_env,
+                    self.flatten,
+                    lambda o: self.agent.act(o, deterministic=deterministic),
+                    self.eval_recorder,
+                    episode=first + i,
+                    tag="eval",
+                )
             )
-            for i in range(count)
-        ]
+        return episodes
 
     def final_evaluation(self) -> None:
         """`final_episodes` fresh episodes of the final policy, into final_eval.json: the final
