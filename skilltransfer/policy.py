@@ -20,7 +20,11 @@ from skilltransfer.agent import SQLConfig, make_agent
 from skilltransfer.envs import ObservationFlattener
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry
-from skilltransfer.workflows.checks import load_agent_state, require_training_metadata
+from skilltransfer.workflows.checks import (
+    load_agent_state,
+    require_claimed_sizes,
+    require_training_metadata,
+)
 
 # What acting needs; the optimiser state stays on disk.
 NETWORKS = ("q", "q_target", "sampler")
@@ -115,6 +119,7 @@ def load_policy(
     store = registry if isinstance(registry, Registry) else Registry(registry)
     tensors, checkpoint = store.load(os.fspath(ref))
     require_training_metadata(checkpoint)  # a config, specs and counts of the right types
+    require_claimed_sizes(checkpoint, tensors)  # before any network is built from them
     meta = checkpoint.metadata
     try:
         config = SQLConfig.from_dict(meta["config"]["agent"])

@@ -666,3 +666,10 @@ def test_a_damaged_index_row_is_skipped_by_every_command_and_can_be_removed(
     code, out, err = run_cli(capsys, *root, "rm", "walker@v5")
     assert code == 0 and "removed walker@v5" in out, err
     assert not folder.exists() and contents(registry) == saved
+
+
+def test_a_version_beyond_sqlite_integers_is_one_line(registry, saved, outside, capsys):
+    code, _, err = run_cli(
+        capsys, "checkpoints", "--registry", str(registry.root), "show", "walker@v" + "9" * 20
+    )
+    assert_one_line_error(code, err, "too large", str(2**63 - 1))

@@ -466,3 +466,32 @@ def test_sigterm_during_evaluate_ends_within_seconds(pretrained, outside):
     took = time.monotonic() - sent
     assert proc.returncode == 130 and took < 5, (took, err)
     assert "SIGTERM after " in err and "Traceback" not in err, err
+
+
+def huge_hidden(tensors, metadata):
+    metadata["config"]["agent"]["hidden"] = [12000, 12000]  # 5 GB of networks, a 20 KB file
+    return tensors, metadata
+
+
+@pytest.mark.parametrize("command", list(COMMANDS))
+def test_claimed_sizes_are_checked_against_the_weights_before_any_network_is_built(
+    pretrained, tmp_path_factory, capsys, outside, monkeypatch, command
+):
+    from skilltransfer import policy
+    from skilltransfer.workflows import train
+
+    def no_network(*args, **kwargs):
+        raise AssertionError("a network was built from an unchecked claim")
+
+    monkeypatch.setattr(policy, "make_agent", no_network)
+    monkeypatch.setattr(train, "make_agent", no_network)
+    folder = forge(
+        pretrained / "checkpoints" / "base" / "v1",
+        tmp_path_factory.mktemp("forged") / "f",
+        huge_hidden,
+    )
+    argv = [a.replace("{path}", str(folder)) for a in COMMANDS[command]]
+    started = time.monotonic()
+    code, _, err = run_cli(capsys, *argv, "hydra.run.dir=r")
+    assert_one_line_error(code, err, "hidden [12000, 12000] implies", "before building")
+    assert time.monotonic() - started < 10

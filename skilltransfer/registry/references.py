@@ -14,6 +14,7 @@ ENV_VAR = "SKILLTRANSFER_REGISTRY"
 DEFAULT_DIRNAME = "checkpoints"
 REF_SYNTAX = "NAME, NAME@vN, NAME@latest or a checkpoint folder path"
 
+MAX_VERSION = 2**63 - 1
 NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
 _TAG_RE = re.compile(r"v[1-9][0-9]*|latest")
 
@@ -66,7 +67,10 @@ def parse_ref(ref: str) -> tuple[str, int | None] | Path:
         raise UserError(f"malformed checkpoint reference '{ref}'; expected {REF_SYNTAX}")
     if not at or tag == "latest":
         return name, None
-    return name, int(tag[1:])
+    version = int(tag[1:])
+    if version > MAX_VERSION:  # the index stores versions as SQLite (64-bit) integers
+        raise UserError(f"version in '{ref}' is too large; versions are at most {MAX_VERSION}")
+    return name, version
 
 
 def check_name(name: object) -> str:

@@ -9,6 +9,7 @@ the ones its config implies, before any of them reaches the agent.
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 from pathlib import Path
@@ -99,6 +100,42 @@ def require_training_metadata(checkpoint: Checkpoint, *, resume: bool = False) -
         raise UserError(
             f"checkpoint {checkpoint.ref} ({checkpoint.path}) does not match its metadata: "
             f"missing or malformed {', '.join(problems)}"
+        )
+
+
+def require_claimed_sizes(checkpoint: Checkpoint, tensors: dict[str, torch.Tensor]) -> None:
+    """The network sizes the metadata claims (config.agent.hidden, the observation and action
+    dims) must be the shapes of the weights it holds, checked before any network is built from
+    the claim: a 500 KB folder claiming hidden [12000, 12000] would allocate gigabytes first.
+
+    Q and the sampler are MLPs on (observation, action/noise) pairs whose Linear layers are
+    `<part>/net.<2k>.weight` (agent.common.mlp), of shape (width out, width in).
+    Call after `require_training_metadata`.
+    """
+    meta = checkpoint.metadata
+    hidden = list(meta["config"]["agent"]["hidden"])
+    observation = [o["shape"] for o in meta["observation_spec"]]
+    action = meta["action_spec"]["shape"]
+    if not all(_is_int(n) and n >= 0 for shape in [*observation, action] for n in shape):
+        problem = "the observation or action spec has a shape that is not whole numbers"
+    else:
+        obs_dim = sum(math.prod(shape) for shape in observation)
+        act_dim = math.prod(action)
+        problem = None
+        if meta.get("observation_dim") != obs_dim:
+            problem = f"observation_dim {meta.get('observation_dim')!r} is not {obs_dim}"
+        for part, out in (("q", 1), ("sampler", act_dim)):
+            dims = [obs_dim + act_dim, *hidden, out]
+            for k in range(len(dims) - 1):
+                key, want = f"{part}/net.{2 * k}.weight", (dims[k + 1], dims[k])
+                have = tensors.get(key)
+                if problem is None and (have is None or tuple(have.shape) != want):
+                    shown = "no such tensor" if have is None else f"shape {tuple(have.shape)}"
+                    problem = f"hidden {hidden} implies {key} of shape {want}, it has {shown}"
+    if problem is not None:
+        raise UserError(
+            f"checkpoint {checkpoint.ref} ({checkpoint.path}) does not match its metadata: "
+            f"{problem}; refused before building its networks"
         )
 
 

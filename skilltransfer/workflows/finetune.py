@@ -20,7 +20,7 @@ from skilltransfer.envs import ObservationFlattener, make_env
 from skilltransfer.errors import UserError
 from skilltransfer.registry import WEIGHTS_FILE, Checkpoint, Registry
 from skilltransfer.workflows.arguments import split_from
-from skilltransfer.workflows.checks import check_run_folder
+from skilltransfer.workflows.checks import check_run_folder, require_claimed_sizes
 from skilltransfer.workflows.skill_agent import take_skill_agent
 from skilltransfer.workflows.train import (
     Initialisation,
@@ -65,6 +65,7 @@ def prepare(ref: str, cfg: DictConfig, overrides: list[str]) -> Initialisation:
     check_compatible(
         source, spec_metadata(env, ObservationFlattener(env.observation_spec())), cfg.task
     )
+    require_claimed_sizes(source, tensors)  # the trainer builds its networks from them
     notes = take_skill_agent(cfg, source, overrides)
     digest = source.metadata["files"][WEIGHTS_FILE][:12]  # verified by the load above
     notes.insert(0, f"starting from {source.ref} ({source.path}, weights sha256 {digest})")

@@ -22,6 +22,7 @@ from skilltransfer.workflows.arguments import split_from
 from skilltransfer.workflows.checks import (
     check_config_types,
     check_run_folder,
+    require_claimed_sizes,
     require_training_metadata,
 )
 from skilltransfer.workflows.skill_agent import resumed_settings_line
@@ -64,6 +65,7 @@ def resume(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, Initialis
     registry = Registry(cfg.registry)
     tensors, checkpoint = registry.load(cfg.resume)
     require_training_metadata(checkpoint, resume=True)
+    require_claimed_sizes(checkpoint, tensors)
     current = OmegaConf.to_container(cfg, resolve=True)
     assert isinstance(current, dict)
     check_config_types(checkpoint, current)
