@@ -12,6 +12,7 @@ import json
 import os
 import shutil
 import signal
+import sqlite3
 import subprocess
 import sys
 import time
@@ -495,3 +496,66 @@ def test_claimed_sizes_are_checked_against_the_weights_before_any_network_is_bui
     code, _, err = run_cli(capsys, *argv, "hydra.run.dir=r")
     assert_one_line_error(code, err, "hidden [12000, 12000] implies", "before building")
     assert time.monotonic() - started < 10
+
+
+# ------------------------------------------------------------ a version is its writer's alone
+
+
+def unfinished_copy(registry: Registry, name: str) -> str:
+    """base@v1 saved again as NAME@v1, unfinished: a run that a resume continues in place."""
+    tensors, base = registry.load("base@v1")
+    return registry.save(name, tensors, {**base.metadata, "complete": False}).ref
+
+
+def test_a_second_resume_of_a_version_being_written_is_refused_at_its_start(
+    pretrained, capsys, outside
+):
+    registry = Registry()
+    ref = unfinished_copy(registry, "dup")
+    first = child("pretrain", f"resume={ref}", "steps=100000", "threads=1", "hydra.run.dir=a")
+    try:
+        assert first.stderr is not None
+        for line in first.stderr:
+            if line.startswith("agent:"):
+                break
+        started = time.monotonic()
+        code, _, err = run_cli(capsys, "pretrain", f"resume={ref}", "steps=300", "hydra.run.dir=b")
+        assert_one_line_error(code, err, "dup@v1 is being written by another run", "pid")
+        assert time.monotonic() - started < 20 and not (pretrained / "b").exists()
+        code, _, err = run_cli(capsys, "checkpoints", "rm", ref)
+        assert_one_line_error(code, err, "being written by a run")
+    finally:
+        first.send_signal(signal.SIGTERM)
+        rest = first.communicate(timeout=60)[1]
+    assert "saved dup@v1 (incomplete)" in rest, rest
+    # its lock went with it: the next resume runs
+    done = registry.resolve(ref).metadata["env_steps"]
+    code, _, err = run_cli(
+        capsys, "pretrain", f"resume={ref}", f"steps={done + 20}", "hydra.run.dir=c"
+    )
+    assert code == 0, err
+
+
+def test_a_version_removed_under_its_run_is_saved_as_a_new_one_in_one_line(
+    pretrained, capsys, outside
+):
+    registry = Registry()
+    ref = unfinished_copy(registry, "gone")
+    run = child("pretrain", f"resume={ref}", "steps=100000", "threads=1", "hydra.run.dir=a")
+    try:
+        assert run.stderr is not None
+        for line in run.stderr:
+            if line.startswith("agent:"):
+                break
+        conn = sqlite3.connect(registry.index_path, isolation_level=None)  # by hand, under it
+        conn.execute("DELETE FROM checkpoints WHERE name = 'gone'")
+        conn.close()
+        shutil.rmtree(pretrained / "checkpoints" / "gone" / "v1")
+    finally:
+        run.send_signal(signal.SIGTERM)
+        rest = run.communicate(timeout=60)[1]
+    assert "gone@v1 was removed from the registry while this run wrote it; saved as gone@v2" in (
+        rest
+    ), rest
+    assert "did you mean" not in rest and "Traceback" not in rest
+    assert registry.resolve("gone@v2").metadata["complete"] is False

@@ -34,6 +34,7 @@ from skilltransfer.registry.housekeeping import (
     version_folder,
 )
 from skilltransfer.registry.index import Index, Row
+from skilltransfer.registry.ownership import other_owner
 
 #: Tests set this to stop a save at a named point and kill the process there, to check that a
 #: crash never leaves a half checkpoint visible. It is called as hook(point, folder) at:
@@ -87,6 +88,11 @@ def commit_replace(
     there, as the index vouches for it until the commit.
     """
     final = version_folder(internal.root, name, version)
+    owner = other_owner(internal, name, version)
+    if owner is not None:
+        raise UserError(
+            f"{name}@v{version} is being written by another run ({owner}); not replaced"
+        )
     with index.connect(create=True) as conn:
         assert conn is not None
         old = _replaceable(index, conn, name, version)
@@ -164,10 +170,14 @@ def adopt_folders(
     return rows
 
 
+class VersionGone(UserError):
+    """The version a save would replace is no longer in the index (removed meanwhile)."""
+
+
 def _replaceable(index: Index, conn: sqlite3.Connection, name: str, version: int) -> Row:
     row = index.fetch(conn, name, version)
     if row is None:
-        raise index.not_found(conn, name, version, action="replace")
+        raise VersionGone(f"{name}@v{version} was removed from the registry")
     if row.metadata().get("complete") is True:
         raise UserError(
             f"{name}@v{version} is a finished checkpoint and is never rewritten; "

@@ -41,7 +41,7 @@ INTERNAL_DIRNAME = ".registry"
 # A staging folder this old is abandoned even if its writer's pid looks alive (pids get reused).
 STALE_STAGING_S = 6 * 3600.0
 
-_HOST = re.sub(r"[^A-Za-z0-9.-]", "-", socket.gethostname()) or "host"
+HOST = re.sub(r"[^A-Za-z0-9.-]", "-", socket.gethostname()) or "host"
 _STAGING_RE = re.compile(rf"({NAME_RE.pattern})@([0-9]+)@([A-Za-z0-9.-]+)@[0-9a-f]{{32}}")
 _TRASH_RE = re.compile(r"[0-9a-f]{32}|(replaced|previous)\.[0-9a-f]{12}")
 _VERSION_DIR_RE = re.compile(r"v([1-9][0-9]*)")
@@ -81,7 +81,7 @@ class Internal:
 
     def new_staging_folder(self, name: str) -> Path:
         """NAME@PID@HOST@RANDOM: lets a later save tell whether the writer is still alive."""
-        folder = self.area("staging") / f"{name}@{os.getpid()}@{_HOST}@{uuid.uuid4().hex}"
+        folder = self.area("staging") / f"{name}@{os.getpid()}@{HOST}@{uuid.uuid4().hex}"
         folder.mkdir()
         return folder
 
@@ -96,7 +96,7 @@ class Internal:
                 age = time.time() - os.lstat(folder).st_mtime
             except OSError:
                 continue  # its writer just committed or removed it
-            dead = match.group(3) == _HOST and not _pid_alive(int(match.group(2)))
+            dead = match.group(3) == HOST and not _pid_alive(int(match.group(2)))
             if dead or age > STALE_STAGING_S:
                 delete(folder)
         # Trash is only ever things already decided to be deleted; racing another deleter is

@@ -61,6 +61,7 @@ from skilltransfer.registry.housekeeping import (
     version_folder,
 )
 from skilltransfer.registry.index import REINDEX_HINT, DamagedEntry, Index, Row
+from skilltransfer.registry.ownership import claim, other_owner, release
 from skilltransfer.registry.references import (
     NAME_RE,
     Checkpoint,
@@ -188,10 +189,21 @@ class Registry:
                 f"'{ref}' is a folder outside the registry at {self.root}; "
                 "delete it yourself if you mean to"
             )
+        owner = other_owner(self._internal, checkpoint.name, checkpoint.version)
+        if owner is not None:
+            raise UserError(f"{checkpoint.ref} is being written by a run ({owner}); stop it first")
         if not force:
             self._refuse_children([checkpoint])
         self._remove(checkpoint)
         return checkpoint
+
+    def claim(self, name: str, version: int) -> None:
+        """Own NAME@vN while this process writes it: other runs' resumes, replaces and
+        removals of it are refused, naming this process, until `release` or its exit."""
+        claim(self._internal, name, version)
+
+    def release(self, name: str, version: int) -> None:
+        release(self._internal, name, version)
 
     def remove_all(self, name: str, *, force: bool = False) -> builtins.list[Checkpoint]:
         """Remove every version of `name`; refused if another checkpoint descends from one."""

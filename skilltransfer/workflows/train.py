@@ -31,6 +31,7 @@ from skilltransfer.episodes import run_episode
 from skilltransfer.errors import UserError
 from skilltransfer.provenance import provenance
 from skilltransfer.registry import Checkpoint, Registry
+from skilltransfer.registry.commits import VersionGone
 from skilltransfer.registry.folder import UnsafeFile, write_atomic
 from skilltransfer.replay import REPLAY_FILE, ReplayBuffer
 from skilltransfer.rollouts import RolloutLogger
@@ -159,14 +160,20 @@ def train(
     folder. SIGINT or SIGTERM stops the run at the next step or evaluation episode: it saves an
     incomplete checkpoint, says how to resume, and raises KeyboardInterrupt.
     """
-    preflight(cfg, name, init.checkpoint.version if init is not None and init.in_place else None)
+    in_place = init.checkpoint.version if init is not None and init.in_place else None
+    preflight(cfg, name, in_place)
+    registry = Registry(getattr(cfg, "registry", None))
     before = run_folder_entries(run_dir)
     try:
+        if in_place is not None:  # the version it continues is this run's from now on
+            registry.claim(name, in_place)
         save_config(cfg, run_dir)
         trainer = Trainer(
             cfg, run_dir, name=name, arm=arm, init=init, resume=resume, parent=parent, role=role
         )
     except BaseException:
+        if in_place is not None:
+            registry.release(name, in_place)
         undo_run_folder(run_dir, before)
         raise
     try:
@@ -539,7 +546,13 @@ class Trainer:
         }
         if self.resumed_from is not None:
             metadata["resumed_from"] = self.resumed_from
-        checkpoint = self.registry.save(self.name, tensors, metadata, version=self.version)
+        try:
+            checkpoint = self.registry.save(self.name, tensors, metadata, version=self.version)
+        except VersionGone as gone:  # removed under this run: keep its work in a new version
+            checkpoint = self.registry.save(self.name, tensors, metadata)
+            self.log.write(f"{gone} while this run wrote it; saved as {checkpoint.ref} instead")
+        if checkpoint.version != self.version:  # a version this run created is its own
+            self.registry.claim(self.name, checkpoint.version)
         self.version = checkpoint.version
         if self.cfg.train.save_replay:
             identity = replay_identity(self.name, self.cfg.task, int(self.cfg.seed), self.env_steps)
@@ -552,6 +565,8 @@ class Trainer:
         return checkpoint
 
     def close(self) -> None:
+        if self.version is not None:
+            self.registry.release(self.name, self.version)
         self.log.close()
         for recorder in (self.eval_recorder, self.train_recorder):
             if recorder is not None:
