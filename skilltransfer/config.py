@@ -174,7 +174,7 @@ def _first_line(error: Exception) -> str:
     return text.splitlines()[0] if text else repr(error)
 
 
-def save_config(cfg: DictConfig, run_dir: Path) -> Path:
+def save_config(cfg: DictConfig | TrainCommon, run_dir: Path) -> Path:
     run_dir.mkdir(parents=True, exist_ok=True)
     path = run_dir / "config.yaml"
     path.write_text(OmegaConf.to_yaml(cfg))

@@ -107,10 +107,10 @@ def test_cleanup_deletes_only_names_the_registry_makes(registry, saved, outside)
         folder.mkdir()
         (folder / "file").write_text("mine")
     # A dead writer's staging folder (pid that cannot exist) is ours to delete ...
-    dead = internal / "staging" / f"walker@999999999@{housekeeping._HOST}@{'a' * 32}"
+    dead = internal / "staging" / f"walker@999999999@{housekeeping.HOST}@{'a' * 32}"
     dead.mkdir()
     # ... and so is a link with one of our names, which is unlinked, never followed.
-    link = internal / "staging" / f"walker@999999998@{housekeeping._HOST}@{'b' * 32}"
+    link = internal / "staging" / f"walker@999999998@{housekeeping.HOST}@{'b' * 32}"
     link.symlink_to(outside.root, target_is_directory=True)
     trash_link = internal / "trash" / ("c" * 32)
     trash_link.symlink_to(outside.root, target_is_directory=True)

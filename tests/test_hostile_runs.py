@@ -559,3 +559,14 @@ def test_a_version_removed_under_its_run_is_saved_as_a_new_one_in_one_line(
     ), rest
     assert "did you mean" not in rest and "Traceback" not in rest
     assert registry.resolve("gone@v2").metadata["complete"] is False
+
+
+def test_compare_transfer_refuses_run_seeds_beyond_the_limit_before_training(
+    workdir, capsys, outside
+):
+    code, _, err = run_cli(
+        capsys, "compare-transfer", "task=multigoal", "seed=2147483000", "seeds=1000",
+        "hydra.run.dir=c",
+    )  # fmt: skip
+    assert_one_line_error(code, err, "seed + seeds <= 2147483648")
+    assert not (workdir / "c").exists()

@@ -352,8 +352,9 @@ class Registry:
         self, ref: str | None = None
     ) -> builtins.list[tuple[Checkpoint, builtins.list[str]]]:
         """Re-hash one checkpoint, or all indexed ones; per checkpoint, its problems (empty: ok)."""
+        damaged: builtins.list[tuple[Checkpoint, str]] = []
         if ref is not None:
-            targets, damaged = [self.resolve(ref)], []
+            targets = [self.resolve(ref)]
         else:
             targets, damaged = self.survey()
         results = [(checkpoint, [reason]) for checkpoint, reason in damaged]
