@@ -12,6 +12,7 @@ import json
 import os
 import shutil
 import signal
+import sqlite3
 import subprocess
 import sys
 import time
@@ -363,3 +364,209 @@ def test_an_os_error_anywhere_in_a_command_is_one_line(workdir, capsys, outside,
     monkeypatch.setattr(tasks, "main", disk_full)
     code, _, err = run_cli(capsys, "tasks")
     assert_one_line_error(code, err, "No space left on device", "x.csv")
+
+
+# ------------------------------------------------- every check before step 1, folder as found
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["name=notes.txt"], "notes.txt is not a folder"),
+        (["seed=4294967295"], "seed=4294967295 is out of range"),
+        ([f"seed={2**31 - 1 + 1}"], "valid: >= 0 and < 2.14748e+09"),
+        (["agent.alpha=nan"], "agent.alpha=nan is not a finite number"),
+        (["agent.q_lr=inf"], "agent.q_lr=inf is not a finite number"),
+        (["steps=99999999999999999999"], "does not fit in 64 bits"),
+        (["tensorboard=true"], "tensorboard=true needs the tensorboard package"),
+        (["device=cuda:0", "threads=1"], "no CUDA device"),  # refused inside the trainer
+    ],
+    ids=[
+        "file at NAME",
+        "seed 2**32-1",
+        "seed 2**31",
+        "nan",
+        "inf",
+        "huge int",
+        "tensorboard",
+        "no cuda",
+    ],
+)
+def test_a_refused_run_leaves_its_run_folder_as_it_found_it(
+    workdir, capsys, outside, monkeypatch, args, fragment
+):
+    registry = workdir / "checkpoints"
+    registry.mkdir()
+    (registry / "notes.txt").write_text("mine\n")
+    monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", None)  # as if not installed
+    started = time.monotonic()
+    code, _, err = pretrain(capsys, "steps=100000", "hydra.run.dir=r", *args)
+    assert_one_line_error(code, err, fragment)
+    assert time.monotonic() - started < 30  # refused at once, not after 100000 steps
+    assert not (workdir / "r").exists()
+    assert (registry / "notes.txt").read_text() == "mine\n"
+    code, _, err = pretrain(capsys, "steps=60", "hydra.run.dir=r", "name=notes")  # the retry
+    assert code == 0, err
+
+
+# ------------------------------------------------------- signals honoured during evaluations
+
+LONG_EVAL = ["eval.episodes=100000", "agent.hidden=[4]", "rollouts.eval=false", "threads=1"]
+
+
+def stop_when(proc: subprocess.Popen, ready: str, timeout: float = 60.0) -> tuple[str, float]:
+    """Send SIGTERM once a line starting with `ready` is on stderr (plus a moment, to be well
+    inside what follows); (all of stderr, seconds from the signal to the exit)."""
+    assert proc.stderr is not None
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if line.startswith(ready):
+            break
+    time.sleep(1.0)
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    try:
+        rest = proc.stderr.read()
+        proc.wait(timeout=timeout)
+    finally:
+        proc.kill()
+    return "".join(lines) + rest, time.monotonic() - sent
+
+
+def child(*argv: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "skilltransfer.cli", *argv],
+        stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )  # fmt: skip
+
+
+def test_sigterm_during_a_long_evaluation_in_pretrain_saves_within_seconds(workdir, outside):
+    proc = child("pretrain", "task=multigoal", "steps=100", "name=ev", "hydra.run.dir=r",
+                 *TINY, *LONG_EVAL)  # fmt: skip
+    err, took = stop_when(proc, "agent:")  # the step-0 evaluation starts right after this line
+    assert proc.returncode == 130 and took < 5, (took, err)
+    assert "Traceback" not in err
+    assert "SIGTERM at step 0: saved ev@v1 (incomplete); resume with:" in err, err
+    assert Registry().resolve("ev@v1").metadata["complete"] is False
+
+
+def test_sigterm_during_evaluate_ends_within_seconds(pretrained, outside):
+    proc = child("evaluate", "--from", "base", "episodes=100000", "threads=1", "figure=false",
+                 "hydra.run.dir=e")  # fmt: skip
+    deadline = time.monotonic() + 60
+    while not (pretrained / "e" / "run.json").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    try:
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    took = time.monotonic() - sent
+    assert proc.returncode == 130 and took < 5, (took, err)
+    assert "SIGTERM after " in err and "Traceback" not in err, err
+
+
+def huge_hidden(tensors, metadata):
+    metadata["config"]["agent"]["hidden"] = [12000, 12000]  # 5 GB of networks, a 20 KB file
+    return tensors, metadata
+
+
+@pytest.mark.parametrize("command", list(COMMANDS))
+def test_claimed_sizes_are_checked_against_the_weights_before_any_network_is_built(
+    pretrained, tmp_path_factory, capsys, outside, monkeypatch, command
+):
+    from skilltransfer import policy
+    from skilltransfer.workflows import train
+
+    def no_network(*args, **kwargs):
+        raise AssertionError("a network was built from an unchecked claim")
+
+    monkeypatch.setattr(policy, "make_agent", no_network)
+    monkeypatch.setattr(train, "make_agent", no_network)
+    folder = forge(
+        pretrained / "checkpoints" / "base" / "v1",
+        tmp_path_factory.mktemp("forged") / "f",
+        huge_hidden,
+    )
+    argv = [a.replace("{path}", str(folder)) for a in COMMANDS[command]]
+    started = time.monotonic()
+    code, _, err = run_cli(capsys, *argv, "hydra.run.dir=r")
+    assert_one_line_error(code, err, "hidden [12000, 12000] implies", "before building")
+    assert time.monotonic() - started < 10
+
+
+# ------------------------------------------------------------ a version is its writer's alone
+
+
+def unfinished_copy(registry: Registry, name: str) -> str:
+    """base@v1 saved again as NAME@v1, unfinished: a run that a resume continues in place."""
+    tensors, base = registry.load("base@v1")
+    return registry.save(name, tensors, {**base.metadata, "complete": False}).ref
+
+
+def test_a_second_resume_of_a_version_being_written_is_refused_at_its_start(
+    pretrained, capsys, outside
+):
+    registry = Registry()
+    ref = unfinished_copy(registry, "dup")
+    first = child("pretrain", f"resume={ref}", "steps=100000", "threads=1", "hydra.run.dir=a")
+    try:
+        assert first.stderr is not None
+        for line in first.stderr:
+            if line.startswith("agent:"):
+                break
+        started = time.monotonic()
+        code, _, err = run_cli(capsys, "pretrain", f"resume={ref}", "steps=300", "hydra.run.dir=b")
+        assert_one_line_error(code, err, "dup@v1 is being written by another run", "pid")
+        assert time.monotonic() - started < 20 and not (pretrained / "b").exists()
+        code, _, err = run_cli(capsys, "checkpoints", "rm", ref)
+        assert_one_line_error(code, err, "being written by a run")
+    finally:
+        first.send_signal(signal.SIGTERM)
+        rest = first.communicate(timeout=60)[1]
+    assert "saved dup@v1 (incomplete)" in rest, rest
+    # its lock went with it: the next resume runs
+    done = registry.resolve(ref).metadata["env_steps"]
+    code, _, err = run_cli(
+        capsys, "pretrain", f"resume={ref}", f"steps={done + 20}", "hydra.run.dir=c"
+    )
+    assert code == 0, err
+
+
+def test_a_version_removed_under_its_run_is_saved_as_a_new_one_in_one_line(
+    pretrained, capsys, outside
+):
+    registry = Registry()
+    ref = unfinished_copy(registry, "gone")
+    run = child("pretrain", f"resume={ref}", "steps=100000", "threads=1", "hydra.run.dir=a")
+    try:
+        assert run.stderr is not None
+        for line in run.stderr:
+            if line.startswith("agent:"):
+                break
+        conn = sqlite3.connect(registry.index_path, isolation_level=None)  # by hand, under it
+        conn.execute("DELETE FROM checkpoints WHERE name = 'gone'")
+        conn.close()
+        shutil.rmtree(pretrained / "checkpoints" / "gone" / "v1")
+    finally:
+        run.send_signal(signal.SIGTERM)
+        rest = run.communicate(timeout=60)[1]
+    assert "gone@v1 was removed from the registry while this run wrote it; saved as gone@v2" in (
+        rest
+    ), rest
+    assert "did you mean" not in rest and "Traceback" not in rest
+    assert registry.resolve("gone@v2").metadata["complete"] is False
+
+
+def test_compare_transfer_refuses_run_seeds_beyond_the_limit_before_training(
+    workdir, capsys, outside
+):
+    code, _, err = run_cli(
+        capsys, "compare-transfer", "task=multigoal", "seed=2147483000", "seeds=1000",
+        "hydra.run.dir=c",
+    )  # fmt: skip
+    assert_one_line_error(code, err, "seed + seeds <= 2147483648")
+    assert not (workdir / "c").exists()

@@ -15,12 +15,12 @@ from __future__ import annotations
 
 from omegaconf import DictConfig
 
-from skilltransfer.config import load_config, save_config
+from skilltransfer.config import load_config
 from skilltransfer.envs import ObservationFlattener, make_env
 from skilltransfer.errors import UserError
 from skilltransfer.registry import WEIGHTS_FILE, Checkpoint, Registry
 from skilltransfer.workflows.arguments import split_from
-from skilltransfer.workflows.checks import check_run_folder
+from skilltransfer.workflows.checks import check_run_folder, require_claimed_sizes
 from skilltransfer.workflows.skill_agent import take_skill_agent
 from skilltransfer.workflows.train import (
     Initialisation,
@@ -65,6 +65,7 @@ def prepare(ref: str, cfg: DictConfig, overrides: list[str]) -> Initialisation:
     check_compatible(
         source, spec_metadata(env, ObservationFlattener(env.observation_spec())), cfg.task
     )
+    require_claimed_sizes(source, tensors)  # the trainer builds its networks from them
     notes = take_skill_agent(cfg, source, overrides)
     digest = source.metadata["files"][WEIGHTS_FILE][:12]  # verified by the load above
     notes.insert(0, f"starting from {source.ref} ({source.path}, weights sha256 {digest})")
@@ -88,6 +89,5 @@ def run(ref: str, overrides: list[str]) -> Checkpoint:
     cfg, run_dir = load_config("finetune", overrides)
     check_run_folder(run_dir)
     init = prepare(ref, cfg, overrides)
-    save_config(cfg, run_dir)
     source = init.reference
     return train(cfg, run_dir, name=cfg.name or cfg.task, arm=source, init=init, parent=source)

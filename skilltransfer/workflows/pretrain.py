@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from skilltransfer.config import load_config, save_config, saved_config
+from skilltransfer.config import load_config, saved_config
 from skilltransfer.envs import catalog
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry
@@ -22,6 +22,7 @@ from skilltransfer.workflows.arguments import split_from
 from skilltransfer.workflows.checks import (
     check_config_types,
     check_run_folder,
+    require_claimed_sizes,
     require_training_metadata,
 )
 from skilltransfer.workflows.skill_agent import resumed_settings_line
@@ -56,7 +57,6 @@ def run(overrides: list[str]) -> Checkpoint:
     if cfg.resume:
         cfg, init = resume(cfg, overrides)
         name, parent = init.checkpoint.name, init.checkpoint.metadata.get("parent")
-    save_config(cfg, run_dir)
     return train(cfg, run_dir, name=name, init=init, resume=init is not None, parent=parent)
 
 
@@ -65,6 +65,7 @@ def resume(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, Initialis
     registry = Registry(cfg.registry)
     tensors, checkpoint = registry.load(cfg.resume)
     require_training_metadata(checkpoint, resume=True)
+    require_claimed_sizes(checkpoint, tensors)
     current = OmegaConf.to_container(cfg, resolve=True)
     assert isinstance(current, dict)
     check_config_types(checkpoint, current)
@@ -96,13 +97,14 @@ def resume(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, Initialis
         if any(o.startswith("steps=") for o in overrides):
             stored.steps = cfg.steps
     done, finished = int(meta["env_steps"]), meta.get("complete") is True
-    if int(stored.steps) <= done:
-        if finished:
-            raise UserError(
-                f"{checkpoint.ref} finished its {done} steps; give steps=N above {done} to "
-                "continue it into a new version (the finished one is kept as it is)"
-            )
-        raise UserError(f"steps={stored.steps} is not above the {done} steps {checkpoint.ref} did")
+    if finished and int(stored.steps) <= done:
+        raise UserError(
+            f"{checkpoint.ref} finished its {done} steps; give steps=N above {done} to "
+            "continue it into a new version (the finished one is kept as it is)"
+        )
+    # equal: stopped during its last evaluations, which the resumed run does again
+    if int(stored.steps) < done:
+        raise UserError(f"steps={stored.steps} is below the {done} steps {checkpoint.ref} did")
     init = Initialisation(
         tensors,
         meta["agent_extra"],

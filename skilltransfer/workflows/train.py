@@ -24,24 +24,27 @@ from omegaconf import DictConfig
 from skilltransfer.agent import make_agent, resolve_impl
 from skilltransfer.agent.fast.allocator import keep_freed_memory
 from skilltransfer.agent.recentre import bellman_shift, shift_q_
-from skilltransfer.config import to_typed
+from skilltransfer.config import save_config, to_typed
 from skilltransfer.diagnostics import evaluation_diagnostics
 from skilltransfer.envs import ObservationFlattener, make_env, task_info
 from skilltransfer.episodes import run_episode
 from skilltransfer.errors import UserError
 from skilltransfer.provenance import provenance
 from skilltransfer.registry import Checkpoint, Registry
+from skilltransfer.registry.commits import VersionGone
 from skilltransfer.registry.folder import UnsafeFile, write_atomic
 from skilltransfer.replay import REPLAY_FILE, ReplayBuffer
 from skilltransfer.rollouts import RolloutLogger
 from skilltransfer.runlog import RunLog
-from skilltransfer.schema import TrainCommon
+from skilltransfer.schema import SEED_LIMIT, TrainCommon
 from skilltransfer.workflows.checks import (
-    check_can_save,
     load_agent_state,
+    preflight,
     require_training_metadata,
+    run_folder_entries,
+    undo_run_folder,
 )
-from skilltransfer.workflows.signals import StopSignals
+from skilltransfer.workflows.signals import Stopped, StopSignals
 
 TRAIN_FIELDS = [
     "env_steps",
@@ -56,6 +59,8 @@ TRAIN_FIELDS = [
 ]
 EVAL_SEED_OFFSET = 10_000
 RECENTRE_SEED_OFFSET = 20_000  # the value samples of q_recentre: not the agent's stream
+# every derived seed stays within what numpy and dm_control take (schema.SEED_LIMIT says why)
+assert SEED_LIMIT + max(EVAL_SEED_OFFSET, RECENTRE_SEED_OFFSET) < 2**32
 
 
 class NonFiniteError(RuntimeError):
@@ -150,14 +155,27 @@ def train(
 ) -> Checkpoint:
     """Train on `cfg.task` for `cfg.steps` env steps; save to the registry as `name`.
 
-    The name and the registry are checked before anything trains. SIGINT or SIGTERM stops the
-    run at the next step: it saves an incomplete checkpoint, says how to resume, and raises
-    KeyboardInterrupt.
+    Everything the run needs is checked before anything trains (`preflight`); a run refused
+    before its first step leaves its run folder as it found it. The config is saved in the run
+    folder. SIGINT or SIGTERM stops the run at the next step or evaluation episode: it saves an
+    incomplete checkpoint, says how to resume, and raises KeyboardInterrupt.
     """
-    check_can_save(Registry(getattr(cfg, "registry", None)), name)
-    trainer = Trainer(
-        cfg, run_dir, name=name, arm=arm, init=init, resume=resume, parent=parent, role=role
-    )
+    in_place = init.checkpoint.version if init is not None and init.in_place else None
+    preflight(cfg, name, in_place)
+    registry = Registry(getattr(cfg, "registry", None))
+    before = run_folder_entries(run_dir)
+    try:
+        if in_place is not None:  # the version it continues is this run's from now on
+            registry.claim(name, in_place)
+        save_config(cfg, run_dir)
+        trainer = Trainer(
+            cfg, run_dir, name=name, arm=arm, init=init, resume=resume, parent=parent, role=role
+        )
+    except BaseException:
+        if in_place is not None:
+            registry.release(name, in_place)
+        undo_run_folder(run_dir, before)
+        raise
     try:
         checkpoint = trainer.run()
     except NonFiniteError as error:
@@ -219,6 +237,7 @@ class Trainer:
         self.final_episodes = int(getattr(cfg, "final_episodes", 0))
 
         self.env_steps, self.episodes, self.version = 0, 0, None
+        self.stop: StopSignals | None = None  # set while `run` or `run_frozen` listens
         self.eval_history: list[dict] = []
         self.resumed_from: str | None = None
         if init is not None:
@@ -284,30 +303,44 @@ class Trainer:
     # The loop -----------------------------------------------------------------------------
     def run(self) -> Checkpoint:
         with StopSignals() as stop:
-            self.train_until(stop)
-            if stop.received:
+            self.stop = stop
+            try:
+                self.train_until(stop)
+                stop.check()
+                self.close_window()
+                self.evaluate()
+                self.final_evaluation()
+            except Stopped:
+                # between steps or evaluation episodes: the weights are those of env_steps (an
+                # interrupted evaluation is dropped; the resumed run evaluates again)
                 self.close_window()  # never save weights that produced a NaN
                 checkpoint = self.save(final=False)
                 self.log.write(
                     f"{stop.received} at step {self.env_steps}: saved {checkpoint.ref} "
                     f"(incomplete); resume with: skilltransfer pretrain resume={checkpoint.ref}"
                 )
-                raise KeyboardInterrupt
-            self.close_window()
-            self.evaluate()
-            self.final_evaluation()
+                raise KeyboardInterrupt from None
             return self.save(final=True)
 
     def run_frozen(self) -> None:
         """The loaded policy, never updated, evaluated where a training run would evaluate
         (step 0, every `eval.interval` steps, the end) and then as a final evaluation: the
         same evaluation environment, episode count and episode order as a trained arm's."""
-        points = [*range(0, self.total_steps, self.eval_interval), self.total_steps]
-        for step in points:
-            self.env_steps = step
-            self.log.advance(step)
-            self.evaluate()
-        self.final_evaluation()
+        points = range(0, self.total_steps + self.eval_interval, self.eval_interval)
+        with StopSignals() as stop:
+            self.stop = stop
+            try:
+                for step in points:
+                    self.env_steps = min(step, self.total_steps)
+                    self.log.advance(self.env_steps)
+                    self.evaluate()
+                self.final_evaluation()
+            except Stopped:
+                self.log.write(
+                    f"{stop.received} during the frozen evaluation at step {self.env_steps}: "
+                    f"nothing to save (no checkpoint); run folder {self.run_dir}"
+                )
+                raise KeyboardInterrupt from None
         self.run_info["eval_returns"] = self.eval_history
         _write_json(self.run_dir / "run.json", self.run_info)
         self.log.write(f"frozen: evaluated at {len(points)} points; run folder {self.run_dir}")
@@ -392,17 +425,21 @@ class Trainer:
         evaluation rollouts, numbered on from the previous ones)."""
         deterministic = bool(self.cfg.eval.deterministic)
         first = len(self.eval_history) * self.cfg.eval.episodes  # unique episode numbers
-        return [
-            run_episode(
-                self.eval_env,
-                self.flatten,
-                lambda o: self.agent.act(o, deterministic=deterministic),
-                self.eval_recorder,
-                episode=first + i,
-                tag="eval",
+        episodes = []
+        for i in range(count):
+            if self.stop is not None:
+                self.stop.check()  # a stop signal is honoured between episodes
+            episodes.append(
+                run_episode(
+                    self.eval_env,
+                    self.flatten,
+                    lambda o: self.agent.act(o, deterministic=deterministic),
+                    self.eval_recorder,
+                    episode=first + i,
+                    tag="eval",
+                )
             )
-            for i in range(count)
-        ]
+        return episodes
 
     def final_evaluation(self) -> None:
         """`final_episodes` fresh episodes of the final policy, into final_eval.json: the final
@@ -509,7 +546,13 @@ class Trainer:
         }
         if self.resumed_from is not None:
             metadata["resumed_from"] = self.resumed_from
-        checkpoint = self.registry.save(self.name, tensors, metadata, version=self.version)
+        try:
+            checkpoint = self.registry.save(self.name, tensors, metadata, version=self.version)
+        except VersionGone as gone:  # removed under this run: keep its work in a new version
+            checkpoint = self.registry.save(self.name, tensors, metadata)
+            self.log.write(f"{gone} while this run wrote it; saved as {checkpoint.ref} instead")
+        if checkpoint.version != self.version:  # a version this run created is its own
+            self.registry.claim(self.name, checkpoint.version)
         self.version = checkpoint.version
         if self.cfg.train.save_replay:
             identity = replay_identity(self.name, self.cfg.task, int(self.cfg.seed), self.env_steps)
@@ -522,6 +565,8 @@ class Trainer:
         return checkpoint
 
     def close(self) -> None:
+        if self.version is not None:
+            self.registry.release(self.name, self.version)
         self.log.close()
         for recorder in (self.eval_recorder, self.train_recorder):
             if recorder is not None:
