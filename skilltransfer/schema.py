@@ -112,6 +112,11 @@ class CompareJobConfig(CompareRunKeys):
     arm: str = option(
         "scratch", "scratch | a checkpoint reference | frozen:REF | control:REF (its role)"
     )
+    arm_index: int | None = option(
+        None,
+        "the arm by its index in the sweep folder's arms.json (set by compare-transfer)",
+        ge=0,
+    )
     jobs: int = option(1, "parallel jobs of the sweep (sets torch threads per job)", ge=1)
 
 

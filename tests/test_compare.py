@@ -170,6 +170,24 @@ def test_a_source_given_by_path_is_labelled_by_name_and_digest(pretrained):
     assert run["checkpoint"] == "multigoal_single-from-base-seed0@v1"
 
 
+def test_a_source_path_that_hydra_would_parse_is_trained_from_as_checked(pretrained, monkeypatch):
+    """A folder named with `${oc.env:...}`, a comma and quotes is what trains, not what Hydra
+    would make of its name: arms reach the runs by index, with the digest checked again."""
+    monkeypatch.setenv("ELSEWHERE", "other")
+    odd = pretrained / "odd ${oc.env:ELSEWHERE},x'y" / "base" / "v1"
+    shutil.copytree(pretrained / "checkpoints" / "base" / "v1", odd)
+    decoy = pretrained / "odd other,x'y" / "base" / "v1"  # where interpolation would lead
+    shutil.copytree(pretrained / "checkpoints" / "base" / "v1", decoy)
+    meta = json.loads((decoy / "metadata.json").read_text())
+    argv = ["compare-transfer", "--from", str(odd), "task=multigoal_single", "seeds=1"]
+    assert main([*argv, "scratch=false", "frozen=true", "hydra.run.dir=odd", *TINY]) == 0
+    runs = [json.loads(p.read_text()) for p in (pretrained / "odd" / "runs").glob("*/run.json")]
+    assert sorted(r["source"] for r in runs) == [str(odd.resolve())] * 2  # trained and frozen
+    assert json.loads((decoy / "metadata.json").read_text()) == meta  # never touched
+    arms = json.loads((pretrained / "odd" / "runs" / "arms.json").read_text())
+    assert [a["weights_sha256"] for a in arms] == [meta["files"]["weights.safetensors"]] * 2
+
+
 def test_compare_transfer_user_errors(pretrained, capsys):
     assert main(["compare-transfer", "task=multigoal", "scratch=false"]) == 2
     assert "scratch=false needs at least one --from" in capsys.readouterr().err

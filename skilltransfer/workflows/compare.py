@@ -40,6 +40,7 @@ from skilltransfer.config import CONF_DIR, load_config, save_config, task_defaul
 from skilltransfer.errors import UserError
 from skilltransfer.provenance import provenance
 from skilltransfer.registry import WEIGHTS_FILE, Checkpoint
+from skilltransfer.registry.folder import UnsafeFile, decode_text, read_regular, write_atomic
 from skilltransfer.report import build_report, few_seeds_warning, find_runs, group_by_arm
 from skilltransfer.report.runs import code_state_of
 from skilltransfer.schema import SEED_LIMIT
@@ -82,7 +83,11 @@ def run_job(cfg: DictConfig) -> str:
     so that versions count repetitions of one (arm, seed), not the order runs finished in.
     """
     run_dir = Path(HydraConfig.get().runtime.output_dir)
-    role, ref = split_role(cfg.arm)
+    # The arm stays a Python string: stored into the config, OmegaConf would interpolate it.
+    arm, digest = str(cfg.arm), None
+    if cfg.arm_index is not None:
+        arm, digest = sweep_arm(Path(HydraConfig.get().sweep.dir), cfg.arm_index)
+    role, ref = split_role(arm)
     label = {"scratch": "scratch", "frozen": f"frozen {ref}"}.get(role, f"from {ref}")
     with prefixed_stderr(f"[{label} seed {cfg.seed}] "):
         if role == "scratch":
@@ -90,6 +95,11 @@ def run_job(cfg: DictConfig) -> str:
             return train(cfg, run_dir, name=name, arm="scratch", role=role).ref
         # the sweep's overrides: the command line's agent keys win over the skill's settings
         init = prepare(ref, cfg, overrides=list(HydraConfig.get().overrides.task))
+        if digest is not None and init.checkpoint.metadata["files"][WEIGHTS_FILE] != digest:
+            raise UserError(
+                f"{ref} changed after compare-transfer checked it (its weights' digest differs); "
+                "nothing was trained from it"
+            )
         source = init.reference
         if role == "frozen":
             save_config(cfg, run_dir)  # a training run's `train` saves it
@@ -99,6 +109,19 @@ def run_job(cfg: DictConfig) -> str:
         tag = "".join("-" + word.replace("=", "") for word in variant)
         name = cfg.name or f"{cfg.task}-from-{init.checkpoint.name}{tag}-seed{cfg.seed}"
         return train(cfg, run_dir, name=name, arm=arm, init=init, parent=source, role=role).ref
+
+
+ARMS_FILE = "arms.json"  # in the sweep folder: each arm's reference and its weights' digest
+
+
+def sweep_arm(sweep_dir: Path, index: int) -> tuple[str, str | None]:
+    """(arm, weights digest) of the sweep's arm `index`, from the file compare-transfer wrote."""
+    try:
+        arms = json.loads(decode_text(read_regular(sweep_dir / ARMS_FILE, 1 << 20), ARMS_FILE))
+        entry = arms[index]
+        return str(entry["arm"]), entry.get("weights_sha256")
+    except (OSError, UnsafeFile, ValueError, KeyError, IndexError, TypeError) as error:
+        raise UserError(f"{sweep_dir / ARMS_FILE}: no arm {index} ({error})") from None
 
 
 def run_frozen(cfg: DictConfig, run_dir: Path, init: Initialisation) -> str:
@@ -190,9 +213,12 @@ def main(argv: list[str]) -> int:
             f"seed={cfg.seed} with seeds={cfg.seeds} gives runs seeds up to "
             f"{cfg.seed + cfg.seeds - 1}; valid: seed + seeds <= {SEED_LIMIT}"
         )
-    # Check every source against the task before anything trains; record exact versions.
-    sources = [prepare(ref, cfg.copy(), overrides).reference for ref in refs]
-    controls = [prepare(ref, cfg.copy(), overrides).reference for ref in cfg.controls]
+    # Check every source against the task before anything trains; record exact versions and
+    # the digest of the weights checked, which each run checks again when it loads them.
+    checked = {ref: prepare(ref, cfg.copy(), overrides) for ref in [*refs, *cfg.controls]}
+    digests = {i.reference: i.checkpoint.metadata["files"][WEIGHTS_FILE] for i in checked.values()}
+    sources = [checked[ref].reference for ref in refs]
+    controls = [checked[ref].reference for ref in cfg.controls]
     both = sorted(set(sources) & set(controls))
     if both:
         raise UserError(f"{both[0]} is both a --from and in controls; give each skill one role")
@@ -212,7 +238,9 @@ def main(argv: list[str]) -> int:
     sweep = [
         *task_defaults_overrides(cfg.task),
         *passed,
-        "arm=" + ",".join(f"'{arm}'" for arm in arms),
+        # Arms by index: a reference is a path that may hold `$`, `{`, quotes or commas, which
+        # Hydra would parse or interpolate; the runs read the arms themselves from ARMS_FILE.
+        "arm_index=" + ",".join(str(i) for i in range(len(arms))),
         "seed=" + ",".join(map(str, seeds)),
         f"jobs={jobs}",
         f"hydra.sweep.dir={(run_dir / 'runs').resolve()}",
@@ -221,6 +249,10 @@ def main(argv: list[str]) -> int:
         sweep.append(f"hydra.launcher.n_jobs={jobs}")
     run_dir.mkdir(parents=True, exist_ok=True)
     save_config(cfg, run_dir)
+    (run_dir / "runs").mkdir(exist_ok=True)
+    write_atomic(run_dir / "runs" / ARMS_FILE, json.dumps(
+        [{"arm": arm, "weights_sha256": digests.get(split_role(arm)[1])} for arm in arms], indent=2
+    ).encode())  # fmt: skip
     print(f"compare-transfer: {runs} runs ({', '.join(arms)} x seeds {seeds}), {jobs} at a time")
     results = multirun(sweep)
     failed = [r for r in results if r.status != JobStatus.COMPLETED]
