@@ -41,10 +41,11 @@ def usage() -> str:
 TRAINING = ("pretrain", "finetune", "evaluate", "compare-transfer")
 
 
-def command_help(command: str) -> str:
-    """A training command's usage (its module docstring's first line) and every key."""
+def command_help(command: str, rest: list[str] | None = None) -> str:
+    """A training command's usage (its module docstring's first line) and every key; with
+    `task=T` among `rest`, the defaults that apply to T (its family's file) in place."""
     from skilltransfer.options import help_lines
-    from skilltransfer.schema import SCHEMAS
+    from skilltransfer.schema import SCHEMAS, TrainCommon
 
     usage_line = _docstring(COMMANDS[command][0]).strip().splitlines()[0].strip("`. ")
     lines = [
@@ -55,8 +56,28 @@ def command_help(command: str) -> str:
     ]
     if command == "compare-transfer":
         lines.append("--runs DIR [DIR ...] rebuilds a report from finished runs (no training).")
-    lines += ["", "keys (default, description [valid range]):", *help_lines(SCHEMAS[command])]
+    task = _task_argument(rest or [])
+    name, defaults = None, {}
+    lines += ["", "keys (default, description [valid range]):"]
+    if task is not None and issubclass(SCHEMAS[command], TrainCommon):  # evaluate has none
+        from skilltransfer.family_defaults import recorded_defaults
+
+        name, defaults = recorded_defaults(task)
+        if name is not None:
+            lines.append(f"  * = the default for {task}, from conf/task_defaults/{name}.yaml")
+        else:
+            lines.append(f"  (no conf/task_defaults/ file applies to {task}: these defaults)")
+    lines += help_lines(SCHEMAS[command], overrides=defaults)
     return "\n".join(lines)
+
+
+def _task_argument(rest: list[str]) -> str | None:
+    """The value of a `task=T` (or `+task=T`) override, if any."""
+    for arg in rest:
+        key, sep, value = arg.partition("=")
+        if sep and key.lstrip("+") == "task":
+            return value
+    return None
 
 
 def _docstring(module: str) -> str:
@@ -93,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
 
             raise suggest(command, COMMANDS, "command")
         if command in TRAINING and any(a in ("-h", "--help") for a in rest):
-            print(command_help(command))
+            print(command_help(command, rest))
             return 0
         if command in TRAINING:
             check_options(command, rest)

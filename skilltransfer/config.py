@@ -23,6 +23,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 import conf as _conf_package
 from skilltransfer.envs import task_info
 from skilltransfer.errors import UserError
+from skilltransfer.family_defaults import defaults_name
 from skilltransfer.options import check_ranges
 from skilltransfer.schema import SCHEMAS, TrainCommon, register
 
@@ -100,10 +101,8 @@ def _same_kind(value: object, default: object) -> bool:
 def task_defaults_overrides(task: str) -> list[str]:
     """The override that layers the task's defaults file (by task name, else family), if any."""
     info = task_info(task)  # unknown task -> closest names
-    for name in (info.name, info.family):
-        if (CONF_DIR / "task_defaults" / f"{name}.yaml").exists():
-            return [f"+task_defaults={name}"]
-    return []
+    name = defaults_name(info.name, info.family)
+    return [f"+task_defaults={name}"] if name is not None else []
 
 
 def load_config(app: str, overrides: list[str]) -> tuple[DictConfig, Path]:

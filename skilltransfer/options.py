@@ -87,11 +87,15 @@ def check_ranges(config: Any) -> None:
             raise ValueError(f"{key}={shown} is out of range; valid: {describe_range(meta)}")
 
 
-def help_lines(schema: type, width: int = 30) -> list[str]:
-    """`key  default  description [range]` for every field of `schema`."""
+def help_lines(schema: type, width: int = 30, overrides: dict[str, Any] | None = None) -> list[str]:
+    """`key  default  description [range]` for every field of `schema`; a key in `overrides`
+    (a task's family defaults) shows that value instead, marked `*`."""
     lines = []
+    overrides = overrides or {}
     for key, _, meta, default in fields_of(schema):
         shown = "(required)" if default is dataclasses.MISSING else repr(default)
+        if key in overrides:
+            shown = f"{overrides[key]!r}*"
         bounds = describe_range(meta)
         text = meta.get("help", "") + (f" [{bounds}]" if bounds else "")
         lines.append(f"  {key:<{width}} {shown:<14} {text}".rstrip())

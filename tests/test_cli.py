@@ -188,3 +188,58 @@ def test_option_errors_and_help_come_before_the_heavy_imports(argv):
         assert code == "0" and "keys (default, description [valid range]):" in done.stdout
     else:
         assert code == "2" and done.stderr.count("\n") == 1 and "error:" in done.stderr
+
+
+def _help_row(text: str, key: str) -> str:
+    return next(line for line in text.splitlines() if line.split()[:1] == [key])
+
+
+@pytest.mark.parametrize(
+    ("task", "expected"),
+    [
+        (
+            "walker_walk",
+            {
+                "agent.batch_size": "256*",
+                "agent.q_lr": "0.001*",
+                "agent.reward_scale": "100.0*",
+                "steps": "100000*",
+            },
+        ),
+        (
+            "cheetah_run",
+            {
+                "agent.double_q": "True*",
+                "agent.svgd_space": "'pretanh'*",
+                "agent.tau": "0.005*",
+                "agent.reward_scale": "30.0*",
+                "agent.batch_size": "128",  # not in cheetah.yaml: the schema's default
+            },
+        ),
+    ],
+)
+def test_help_with_a_task_shows_its_family_defaults(task, expected, capsys):
+    assert main(["pretrain", f"task={task}", "--help"]) == 0
+    out = capsys.readouterr().out
+    family = task.split("_")[0]
+    assert f"from conf/task_defaults/{family}.yaml" in out
+    for key, shown in expected.items():
+        assert _help_row(out, key).split()[1] == shown, _help_row(out, key)
+
+
+def test_help_with_a_task_does_not_build_environments_or_import_torch():
+    done = subprocess.run(
+        [sys.executable, "-c", FAST_FAILURE, "finetune", "task=walker_walk", "--help"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    code, *heavy = done.stdout.strip().splitlines()[-1].split()
+    assert code == "0" and heavy == [], (done.stdout[-500:], done.stderr)
+    assert "agent.batch_size" in done.stdout and "256*" in done.stdout
+
+
+def test_help_with_an_unknown_task_names_close_ones(capsys):
+    assert main(["pretrain", "task=walker_wlak", "--help"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "walker_walk" in err

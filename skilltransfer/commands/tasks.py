@@ -76,15 +76,35 @@ def live_rows() -> list[dict]:
     return [describe(name) for name in catalog()]
 
 
-def all_rows() -> list[dict]:
-    """Every task's row, in catalog order: the recorded table when it is current, else live."""
+def _recorded_table() -> dict | None:
     try:
         table = json.loads(TABLE.read_text())
     except (OSError, ValueError):
-        table = None
-    if isinstance(table, dict) and table.get("built_from") == built_from():
+        return None
+    return table if isinstance(table, dict) and isinstance(table.get("rows"), list) else None
+
+
+def all_rows() -> list[dict]:
+    """Every task's row, in catalog order: the recorded table when it is current, else live."""
+    table = _recorded_table()
+    if table is not None and table.get("built_from") == built_from():
         return table["rows"]
     return live_rows()
+
+
+def recorded_family(task: str) -> str:
+    """`task`'s family from the committed table (no environment built: `--help` stays fast);
+    an unknown task raises a UserError naming close ones."""
+    by_name = {row["name"]: row for row in (_recorded_table() or {"rows": live_rows()})["rows"]}
+    if task not in by_name:
+        raise suggest(task, by_name, "task")
+    return by_name[task]["family"]
+
+
+def family_tasks(family: str) -> list[str]:
+    """The tasks of `family`, in catalog order, from the committed table."""
+    rows = (_recorded_table() or {"rows": live_rows()})["rows"]
+    return [row["name"] for row in rows if row["family"] == family]
 
 
 def write_table(path: Path = TABLE) -> Path:
