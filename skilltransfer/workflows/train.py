@@ -56,6 +56,9 @@ TRAIN_FIELDS = [
 ]
 EVAL_SEED_OFFSET = 10_000
 RECENTRE_SEED_OFFSET = 20_000  # the value samples of q_recentre: not the agent's stream
+# The expected wall time is measured, not guessed: once this many updates are done (the first
+# ones run as fast as the later ones: the buffer's size does not change an update's cost).
+ESTIMATE_AFTER_UPDATES = 1000
 
 
 class NonFiniteError(RuntimeError):
@@ -220,6 +223,8 @@ class Trainer:
 
         self.env_steps, self.episodes, self.version = 0, 0, None
         self.eval_history: list[dict] = []
+        self.eval_seconds: list[float] = []  # each evaluation's wall time, for the estimate
+        self.estimated = False
         self.resumed_from: str | None = None
         if init is not None:
             load_agent_state(self.agent, init.checkpoint, init.tensors, init.extra, init.parts)
@@ -231,6 +236,7 @@ class Trainer:
                     self.version = init.checkpoint.version
                 else:  # finished, or from another registry: never written over
                     self.resumed_from = init.reference
+        self.updates_at_start = self.agent.updates  # a resumed agent counts on from its own
         last = self.eval_history[-1] if self.eval_history else {}
         self.wall_offset = float(last.get("wall_s") or 0.0)
         self.started = time.perf_counter()
@@ -314,6 +320,10 @@ class Trainer:
 
     def train_until(self, stop: StopSignals) -> None:
         """Step until the budget is spent or a stop signal arrives."""
+        self.log.write(
+            f"{self.total_steps - self.env_steps} env steps to go (steps={self.total_steps}); "
+            f"the expected wall time follows the first {ESTIMATE_AFTER_UPDATES} updates"
+        )
         if self.env_steps == 0:
             self.evaluate()
         timestep = self.env.reset()
@@ -424,6 +434,7 @@ class Trainer:
         )
 
     def evaluate(self) -> None:
+        began = time.perf_counter()
         episodes = self.evaluation_episodes(self.cfg.eval.episodes)
         returns = [episode.return_ for episode in episodes]
         row = {
@@ -439,12 +450,15 @@ class Trainer:
         }
         self.eval_history.append(row)
         self.log.evaluation(row)
+        self.eval_seconds.append(time.perf_counter() - began)
+        self.window_eval_s += self.eval_seconds[-1]
 
     def _open_window(self) -> None:
         self.pending.clear()
         self.recent_returns.clear()
         self.window_first_update = self.agent.updates
         self.window_steps = 0
+        self.window_eval_s = 0.0  # evaluations inside the window: not training time
         self.window_start = time.perf_counter()
 
     def close_window(self) -> None:
@@ -472,7 +486,35 @@ class Trainer:
         row["return"] = float(np.mean(self.recent_returns)) if self.recent_returns else None
         row["steps_per_s"] = self.window_steps / max(time.perf_counter() - self.window_start, 1e-9)
         self.log.train(row)
+        self._maybe_estimate()
         self._open_window()
+
+    def _maybe_estimate(self) -> None:
+        """Once, after ESTIMATE_AFTER_UPDATES updates: the expected wall time left, from the
+        closing window (every one of its steps updated) and the evaluations' own times."""
+        updating = len(self.pending) == self.window_steps * self.updates_per_step
+        done = self.agent.updates - self.updates_at_start
+        steps_left = self.total_steps - self.env_steps
+        if self.estimated or not updating or done < ESTIMATE_AFTER_UPDATES or not steps_left:
+            return
+        self.estimated = True
+        seconds = time.perf_counter() - self.window_start - self.window_eval_s
+        rate = self.window_steps / max(seconds, 1e-9)
+        left = steps_left / rate
+        basis = f"{rate:.0f} env steps/s over steps {self.env_steps - self.window_steps}"
+        basis += f"-{self.env_steps}"
+        if self.eval_seconds:
+            interval = self.eval_interval
+            evaluations = len(range(self.env_steps + interval, self.total_steps, interval)) + 1
+            evaluations += self.final_episodes / max(self.cfg.eval.episodes, 1)
+            each = float(np.mean(self.eval_seconds))
+            left += evaluations * each
+            word = "evaluation" if evaluations == 1 else "evaluations"
+            basis += f", {evaluations:.3g} {word} of about {each:.1f} s"
+        self.log.write(
+            f"expected wall time: about {_duration(left)} more for the {steps_left} steps left "
+            f"(measured: {basis})"
+        )
 
     def restore_replay(self, checkpoint: Checkpoint) -> None:
         """Refill the buffer from the replay file beside the checkpoint's run, if it matches;
@@ -526,6 +568,14 @@ class Trainer:
         for recorder in (self.eval_recorder, self.train_recorder):
             if recorder is not None:
                 recorder.close()
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
 
 
 def replay_identity(name: str, task: str, seed: int, env_steps: int) -> dict[str, str]:
