@@ -92,7 +92,9 @@ def test_evaluate_defaults_to_the_checkpoints_task(workdir, capsys):
     )
     capsys.readouterr()
     assert main(["evaluate", "--from", "one", "task=cheetah_run", "hydra.run.dir=e3"]) == 2
-    assert "does not match" in error_line(capsys)
+    line = error_line(capsys)
+    assert "one@v1 is a multigoal skill" in line and "cheetah_run is a cheetah task" in line
+    assert line.endswith("valid target tasks: multigoal, multigoal_single")
 
 
 def test_json_outputs_are_pure_json(pretrained, capfd):

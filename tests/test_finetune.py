@@ -92,7 +92,11 @@ def test_incompatible_checkpoint_refused_before_training(pretrained, capsys):
     argv = ["finetune", "--from", "base", "task=cheetah_run", "hydra.run.dir=bad"]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
-    assert "action spec (2,) of base@v1 does not match (6,) of cheetah_run" in err
+    assert err.endswith(
+        "error: base@v1 is a multigoal skill (trained on multigoal) and cheetah_run is a cheetah "
+        "task: their observations and actions differ; valid target tasks: multigoal, "
+        "multigoal_single"
+    ), err
     assert len(err.splitlines()) == 1
     assert not (pretrained / "bad" / "metrics.csv").exists()
 

@@ -454,6 +454,21 @@ def test_rendered_camera_frames_and_replayed_video(tmp_path):
     assert result["progress"] == [[done, 6] for done in range(1, 7)]  # one call per frame
     assert result["frames"] == 6
     assert result["cli"] == [0, 6]
+    # the CLI's progress, into a pipe: plain lines (no tqdm bar), one per tenth of the frames
+    rendering = [line for line in done.stderr.splitlines() if "rendering" in line]
+    assert rendering == [f"rendering: {n}/6 frames" for n in range(1, 7)], done.stderr[-500:]
+
+
+def test_replay_progress_in_a_piped_log_is_a_line_per_tenth():
+    from skilltransfer.commands.rollouts import FrameProgress
+
+    log = io.StringIO()  # not a TTY, as a CI log or `nohup` file
+    progress = FrameProgress(log)
+    for done in range(1, 1001):
+        progress(done, 1000)
+    progress.close()
+    lines = log.getvalue().splitlines()
+    assert lines == [f"rendering: {n}/1000 frames" for n in range(100, 1001, 100)]
 
 
 def test_replay_without_imageio_ffmpeg_is_a_user_error(tmp_path, monkeypatch):

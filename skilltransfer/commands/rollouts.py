@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any, TextIO
 
 from skilltransfer import jsontext, rollouts
 
@@ -85,6 +86,34 @@ def _print_info(summary: dict) -> None:
         print(f"  note: {note}")
 
 
+class FrameProgress:
+    """Rendering takes about as long as the episodes did: frames done and time left, as a tqdm
+    bar on a terminal, else (a piped log) one plain line per tenth of the frames. It opens at
+    the first frame, after every check of the file, so an error stays one line."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream, self.tenths = stream, 0
+        self.bar: Any = None
+        self.interactive = stream.isatty()
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.interactive:
+            from tqdm import tqdm
+
+            if self.bar is None:
+                self.bar = tqdm(total=total, desc="rendering", unit="frame", file=self.stream)
+            self.bar.update(done - self.bar.n)
+            return
+        tenths = done * 10 // max(total, 1)
+        if tenths > self.tenths:
+            self.tenths = tenths
+            print(f"rendering: {done}/{total} frames", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
 def main(argv: list[str]) -> int:
     try:
         args = _parser().parse_args(argv)
@@ -117,17 +146,7 @@ def main(argv: list[str]) -> int:
         return 0 if result["ok"] else 1
 
     camera: int | str = int(args.camera) if args.camera.lstrip("-").isdigit() else args.camera
-    from tqdm import tqdm
-
-    # Rendering takes about as long as the episodes did: show frames done and time left. The
-    # bar opens at the first frame, after every check of the file, so an error stays one line.
-    bars: list[tqdm] = []
-
-    def progress(done: int, total: int) -> None:
-        if not bars:
-            bars.append(tqdm(total=total, desc="rendering", unit="frame", file=sys.stderr))
-        bars[0].update(done - bars[0].n)
-
+    progress = FrameProgress(sys.stderr)
     try:
         out = rollouts.replay_video(
             args.path,
@@ -140,7 +159,6 @@ def main(argv: list[str]) -> int:
             progress=progress,
         )
     finally:
-        for bar in bars:
-            bar.close()
+        progress.close()
     print(f"wrote {out}")
     return 0

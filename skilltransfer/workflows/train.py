@@ -591,23 +591,45 @@ write_json = _write_json  # atomic JSON write; evaluate's run.json uses it too
 
 
 def check_compatible(checkpoint: Checkpoint, specs: dict, task: str) -> None:
-    """Refuse a checkpoint whose observation or action spec differs from the task's."""
+    """Refuse a checkpoint whose observation or action spec differs from the task's: by family
+    (the skill's, the task's and the tasks it fits) when the families differ, else by spec."""
     require_training_metadata(checkpoint)
     meta = checkpoint.metadata
     theirs_act, ours_act = meta["action_spec"], specs["action_spec"]
+    theirs_obs = [(o["name"], tuple(o["shape"])) for o in meta["observation_spec"]]
+    ours_obs = [(o["name"], tuple(o["shape"])) for o in specs["observation_spec"]]
+    if list(theirs_act["shape"]) == list(ours_act["shape"]) and theirs_obs == ours_obs:
+        return
+    skill_family, task_family = _skill_family(meta), task_info(task).family
+    if skill_family is not None and skill_family != task_family:
+        from skilltransfer.commands.tasks import family_tasks
+
+        fits = ", ".join(family_tasks(skill_family)) or "none in this catalog"
+        raise UserError(
+            f"{checkpoint.ref} is a {skill_family} skill (trained on {meta.get('task')}) and "
+            f"{task} is a {task_family} task: their observations and actions differ; valid "
+            f"target tasks: {fits}"
+        )
     if list(theirs_act["shape"]) != list(ours_act["shape"]):
         raise UserError(
             f"action spec {tuple(theirs_act['shape'])} of {checkpoint.ref} does not match "
             f"{tuple(ours_act['shape'])} of {task}"
         )
-    theirs_obs = [(o["name"], tuple(o["shape"])) for o in meta["observation_spec"]]
-    ours_obs = [(o["name"], tuple(o["shape"])) for o in specs["observation_spec"]]
-    if theirs_obs != ours_obs:
 
-        def show(spec):
-            return "[" + ", ".join(f"{n}{s}" for n, s in spec) + "]"
+    def show(spec):
+        return "[" + ", ".join(f"{n}{s}" for n, s in spec) + "]"
 
-        raise UserError(
-            f"observation spec {show(theirs_obs)} of {checkpoint.ref} does not match "
-            f"{show(ours_obs)} of {task}"
-        )
+    raise UserError(
+        f"observation spec {show(theirs_obs)} of {checkpoint.ref} does not match "
+        f"{show(ours_obs)} of {task}"
+    )
+
+
+def _skill_family(meta: dict) -> str | None:
+    """The family a checkpoint was trained in: recorded, else its task's (None if unknown)."""
+    if isinstance(meta.get("family"), str):
+        return meta["family"]
+    try:
+        return task_info(str(meta.get("task"))).family
+    except UserError:  # a task this catalog no longer has
+        return None
