@@ -12,9 +12,11 @@ _LAZY = {
     "pretrain": "skilltransfer.api",
     "finetune": "skilltransfer.api",
     "make_gym_env": "skilltransfer.gym_env",
+    "make_vec_env": "skilltransfer.gym_env",
 }
 
-__all__ = ["Policy", "finetune", "load_policy", "make_env", "make_gym_env", "pretrain"]
+__all__ = ["Policy", "finetune", "load_policy", "make_env", "make_gym_env", "make_vec_env"]
+__all__ += ["pretrain"]
 __all__ += ["__version__"]
 
 

@@ -7,6 +7,12 @@ records them, a float32 Box action space, `terminated` when the task ends the ep
 `render_mode="rgb_array"` frames (MuJoCo's offscreen renderer; a drawing for multigoal). So a
 `Policy` acts on it directly, and Stable-Baselines3 or CleanRL can train on any catalog task.
 
+Importing this module registers every catalog task with Gymnasium as `skilltransfer/<task>`
+(`gymnasium.make("skilltransfer/walker_walk")`; without the import,
+`gymnasium.make("skilltransfer.gym_env:skilltransfer/walker_walk")` imports it first: Gymnasium
+1.x loads no plugins by entry point). `make_vec_env(task, n, seed)` is n of them in one
+`SyncVectorEnv`, seeded seed, seed + 1, ...
+
 Needs the optional extra: `pip install 'skilltransfer[gym]'`.
 """
 
@@ -50,6 +56,32 @@ def make_gym_env(
     return SkillTransferEnv(task, seed, render_mode)
 
 
+def make_vec_env(task: str, n: int, seed: int = 0) -> gymnasium.vector.SyncVectorEnv:
+    """`n` copies of `make_gym_env(task)` stepped together (gymnasium's SyncVectorEnv; each
+    finished episode restarts on the next step), copy i seeded `seed + i`."""
+    if n < 1:
+        raise UserError(f"make_vec_env needs n >= 1, got {n}")
+    make_gym_env(task, seed=seed).close()  # the checks (task, gymnasium) before any copy
+    return gymnasium.vector.SyncVectorEnv(
+        [lambda i=i: make_gym_env(task, seed=seed + i) for i in range(n)]
+    )
+
+
+def register_envs() -> list[str]:
+    """Register every catalog task as `skilltransfer/<task>` (idempotent); the ids. The names
+    come from the committed tasks table, so importing this module builds no environment."""
+    from skilltransfer.commands.tasks import recorded_rows
+
+    ids = []
+    for row in recorded_rows():
+        env_id = f"{NAMESPACE}/{row['name']}"
+        if env_id not in gymnasium.registry:
+            gymnasium.register(env_id, entry_point=make_gym_env, kwargs={"task": row["name"]})
+        ids.append(env_id)
+    return ids
+
+
+NAMESPACE = "skilltransfer"
 _Base = gymnasium.Env if gymnasium is not None else object
 
 
@@ -146,3 +178,7 @@ def _draw_plane(task, height: int, width: int) -> np.ndarray:
     position = task._position
     frame[np.hypot(x - position[0], y - position[1]) < 0.25] = (200, 30, 30)
     return frame
+
+
+if gymnasium is not None:
+    register_envs()

@@ -128,3 +128,40 @@ def test_sb3_sac_trains_on_a_catalog_task():
     assert model.num_timesteps == 300 and model.logger.name_to_value  # updates ran
     action, _ = model.predict(env.reset()[0], deterministic=True)
     assert env.action_space.contains(action)
+
+
+def test_gymnasium_make_round_trip_matches_make_gym_env():
+    import skilltransfer.gym_env  # noqa: F401  (the import registers the catalog)
+
+    made = gymnasium.make("skilltransfer/cheetah_run")
+    direct = skilltransfer.make_gym_env("cheetah_run", seed=3)
+    assert made.observation_space == direct.observation_space
+    assert made.action_space == direct.action_space
+    obs, info = made.reset(seed=3)
+    assert obs.shape == direct.reset(seed=3)[0].shape == (17,) and info == {}
+    np.testing.assert_array_equal(obs, direct.reset(seed=3)[0])  # same task, same seed
+    step = made.step(made.action_space.sample())
+    assert step[0].shape == (17,) and isinstance(step[1], float)
+    assert step[2:4] == (False, False)
+    made.close()
+    direct.close()
+    assert "skilltransfer/walker_walk" in gymnasium.registry  # every task, not only one
+
+
+def test_gymnasium_make_imports_the_module_itself_and_refuses_unknown_tasks():
+    env = gymnasium.make("skilltransfer.gym_env:skilltransfer/multigoal")
+    assert env.reset(seed=0)[0].shape == (2,)
+    env.close()
+    with pytest.raises(gymnasium.error.NameNotFound):
+        gymnasium.make("skilltransfer/walker_wlak")
+
+
+def test_vector_env_steps_a_batch():
+    envs = skilltransfer.make_vec_env("multigoal", 3, seed=5)
+    obs, _ = envs.reset(seed=5)
+    assert obs.shape == (3, 2) and envs.action_space.shape == (3, 2)
+    obs, rewards, terminated, truncated, _ = envs.step(envs.action_space.sample())
+    assert obs.shape == (3, 2) and rewards.shape == terminated.shape == truncated.shape == (3,)
+    envs.close()
+    with pytest.raises(UserError, match="n >= 1"):
+        skilltransfer.make_vec_env("multigoal", 0)

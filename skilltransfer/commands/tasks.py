@@ -92,10 +92,17 @@ def all_rows() -> list[dict]:
     return live_rows()
 
 
+def recorded_rows() -> list[dict]:
+    """Every task's row from the committed table, current or not (names and families change
+    only with the catalog, which tests/test_tasks.py checks it against); live if it is gone."""
+    table = _recorded_table()
+    return table["rows"] if table is not None else live_rows()
+
+
 def recorded_family(task: str) -> str:
     """`task`'s family from the committed table (no environment built: `--help` stays fast);
     an unknown task raises a UserError naming close ones."""
-    by_name = {row["name"]: row for row in (_recorded_table() or {"rows": live_rows()})["rows"]}
+    by_name = {row["name"]: row for row in recorded_rows()}
     if task not in by_name:
         raise suggest(task, by_name, "task")
     return by_name[task]["family"]
@@ -103,8 +110,7 @@ def recorded_family(task: str) -> str:
 
 def family_tasks(family: str) -> list[str]:
     """The tasks of `family`, in catalog order, from the committed table."""
-    rows = (_recorded_table() or {"rows": live_rows()})["rows"]
-    return [row["name"] for row in rows if row["family"] == family]
+    return [row["name"] for row in recorded_rows() if row["family"] == family]
 
 
 def write_table(path: Path = TABLE) -> Path:
