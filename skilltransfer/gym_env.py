@@ -24,6 +24,7 @@ import numpy as np
 
 from skilltransfer.envs import ObservationFlattener, episode_steps, make_env, task_info
 from skilltransfer.errors import UserError
+from skilltransfer.rollouts.video import render_frame
 
 try:
     import gymnasium
@@ -143,10 +144,7 @@ class SkillTransferEnv(_Base):  # type: ignore[misc, valid-type]
         if self.render_mode != "rgb_array":
             return None
         height, width = RENDER_SIZE
-        physics = getattr(self._env, "physics", None)
-        if physics is None:
-            return _draw_plane(self._env.unwrapped, height, width)
-        return physics.render(height=height, width=width, camera_id=0)
+        return render_frame(self._env, width, height)
 
     def close(self) -> None:
         if hasattr(self._env, "close"):
@@ -158,26 +156,6 @@ def _control_fps(env) -> int | None:
     if callable(control):
         return max(1, round(1.0 / control()))
     return None
-
-
-def _draw_plane(task, height: int, width: int) -> np.ndarray:
-    """A frame of a 2-D point task (multigoal): goals as rings, paying ones filled, the point."""
-    frame = np.full((height, width, 3), 255, np.uint8)
-    bound = float(task.bound)
-    scale = (min(height, width) - 1) / (2 * bound)
-    rows, cols = np.mgrid[0:height, 0:width]
-    x = (cols - (width - 1) / 2) / scale
-    y = ((height - 1) / 2 - rows) / scale
-    for goal in task.cost_goals:
-        distance = np.hypot(x - goal[0], y - goal[1])
-        paying = any(np.allclose(goal, g) for g in task.paying_goals)
-        inside = (
-            distance < task.goal_radius if paying else np.abs(distance - task.goal_radius) < 0.08
-        )
-        frame[inside] = (80, 160, 80) if paying else (120, 120, 120)
-    position = task._position
-    frame[np.hypot(x - position[0], y - position[1]) < 0.25] = (200, 30, 30)
-    return frame
 
 
 if gymnasium is not None:

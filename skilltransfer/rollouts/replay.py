@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -15,11 +14,11 @@ from skilltransfer.rollouts.format import (
     PHYSICS_TOPIC,
     RUN_METADATA,
     camera_id,
-    control_timestep,
     join_state,
     model_fingerprint,
 )
 from skilltransfer.rollouts.reader import Episode, read_checked
+from skilltransfer.rollouts.video import Mp4Writer, check_mp4, render_frame, video_fps
 
 # Replay re-renders states; first it re-steps a few of them, and a log whose states do not
 # follow the model's own dynamics this closely was recorded with another model.
@@ -197,12 +196,7 @@ def replay_video(
     the imageio-ffmpeg package (it ships an ffmpeg binary) and an offscreen GL backend
     (MUJOCO_GL=egl or osmesa).
     """
-    if width % 2 or height % 2:
-        raise UserError(f"video width and height must be even (H.264), got {width}x{height}")
-    try:
-        import imageio_ffmpeg
-    except ImportError as error:
-        raise UserError("writing mp4 needs imageio-ffmpeg: pip install imageio-ffmpeg") from error
+    check_mp4(width, height)  # before reading the file: a bad size or no ffmpeg, in one line
     episodes, metadata, _ = _episodes_with_physics(path, episode)
     env = _env_for(metadata, env_factory, path)
     physics = getattr(env, "physics", None)
@@ -218,39 +212,14 @@ def replay_video(
                 f"{metadata.get('task')!r} (deviation {deviation:.3g} at episode {number} step "
                 f"{index}): recorded with another model, or modified; refusing to replay it"
             )
-    fps = fps or 1.0 / control_timestep(env)
+    fps = fps or video_fps(env)
     env.reset()
-
-    out_mp4 = Path(out_mp4)
-    out_mp4.parent.mkdir(parents=True, exist_ok=True)
-    # Rendered to a temporary name and renamed at the end: a failure leaves no partial video.
-    partial = out_mp4.with_name(f".{out_mp4.stem}.partial{out_mp4.suffix}")
-    writer = imageio_ffmpeg.write_frames(
-        str(partial), (width, height), fps=fps, macro_block_size=2, ffmpeg_log_level="error"
-    )
-    writer.send(None)  # start ffmpeg
-    done = False
-    total, frames = sum(len(item.physics) for item in episodes), 0
-    try:
+    total = sum(len(item.physics) for item in episodes)
+    with Mp4Writer(out_mp4, width, height, fps) as video:
         for item in episodes:
             for message in item.physics:
                 _restore(physics, message)
-                try:
-                    frame = physics.render(height=height, width=width, camera_id=camera_number)
-                except Exception as error:  # dm_control raises several types when GL is missing
-                    raise UserError(
-                        f"cannot render ({type(error).__name__}: {error}); set MUJOCO_GL=egl "
-                        "or osmesa"
-                    ) from error
-                writer.send(np.ascontiguousarray(frame))
-                frames += 1
+                video.add(render_frame(env, width, height, camera_number))
                 if progress is not None:
-                    progress(frames, total)
-        done = True
-    finally:
-        writer.close()
-        if done:
-            os.replace(partial, out_mp4)
-        else:
-            partial.unlink(missing_ok=True)
-    return out_mp4
+                    progress(video.frames, total)
+    return video.path
