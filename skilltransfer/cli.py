@@ -57,7 +57,8 @@ def command_help(command: str, rest: list[str] | None = None) -> str:
     if command == "compare-transfer":
         lines.append("--runs DIR [DIR ...] rebuilds a report from finished runs (no training).")
     task = _task_argument(rest or [])
-    name, defaults = None, {}
+    name: str | None = None
+    defaults: dict[str, object] = {}
     lines += ["", "keys (default, description [valid range]):"]
     if task is not None and issubclass(SCHEMAS[command], TrainCommon):  # evaluate has none
         from skilltransfer.family_defaults import recorded_defaults

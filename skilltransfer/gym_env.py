@@ -18,6 +18,7 @@ Needs the optional extra: `pip install 'skilltransfer[gym]'`.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -64,7 +65,7 @@ def make_vec_env(task: str, n: int, seed: int = 0) -> gymnasium.vector.SyncVecto
         raise UserError(f"make_vec_env needs n >= 1, got {n}")
     make_gym_env(task, seed=seed).close()  # the checks (task, gymnasium) before any copy
     return gymnasium.vector.SyncVectorEnv(
-        [lambda i=i: make_gym_env(task, seed=seed + i) for i in range(n)]
+        [functools.partial(make_gym_env, task, seed + i) for i in range(n)]
     )
 
 
@@ -77,7 +78,9 @@ def register_envs() -> list[str]:
     for row in recorded_rows():
         env_id = f"{NAMESPACE}/{row['name']}"
         if env_id not in gymnasium.registry:
-            gymnasium.register(env_id, entry_point=make_gym_env, kwargs={"task": row["name"]})
+            gymnasium.register(
+                env_id, entry_point=f"{__name__}:make_gym_env", kwargs={"task": row["name"]}
+            )
         ids.append(env_id)
     return ids
 
