@@ -49,6 +49,16 @@ class RolloutsSection:
 
 
 @dataclass
+class VideoSection:
+    interval: int = option(
+        0,
+        "env steps between videos of one evaluation episode (run folder/videos/step_N.mp4); "
+        "0 = none; MuJoCo tasks need MUJOCO_GL=egl or osmesa",
+        ge=0,
+    )
+
+
+@dataclass
 class TrainCommon:
     """Keys shared by pretrain, finetune and compare-transfer's runs."""
 
@@ -61,6 +71,7 @@ class TrainCommon:
     train: TrainSection = option(factory=TrainSection)
     eval: EvalSection = option(factory=EvalSection)
     rollouts: RolloutsSection = option(factory=RolloutsSection)
+    video: VideoSection = option(factory=VideoSection)
     tensorboard: bool = option(
         False, "also log to TensorBoard (pip install 'skilltransfer[tensorboard]')"
     )
@@ -157,6 +168,11 @@ class EvaluateConfig:
     device: str = option("cpu", DEVICES_HELP)
     threads: int = option(0, "torch threads; 0 = the free cores", ge=0)
     rollouts: EvaluateRollouts = option(factory=EvaluateRollouts)
+    video: bool = option(
+        False,
+        "an mp4 of the evaluated episodes (run folder/video.mp4; needs MUJOCO_GL=egl or "
+        "osmesa for MuJoCo tasks)",
+    )
     figure: bool = option(True, "multigoal only: trajectories over the cost contours")
 
 

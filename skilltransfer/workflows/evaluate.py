@@ -6,12 +6,13 @@ tasks also the paper's figure (`trajectories.png`) and which goal each episode r
 families whose physics defines where the body is (tasks.positions: the cheetah's and walker's
 distance along the track, the quadruped torso's and the multigoal point's x-y) where each
 episode ended, how far it got from its start, the length of its path and, on goal tasks, how
-close it came to the goal. stdout is a short text summary, or with `--json` the summary as one
-JSON object and nothing else.
+close it came to the goal; with `video=true` an mp4 of the episodes (`video.mp4`). stdout is a
+short text summary, or with `--json` the summary as one JSON object and nothing else.
 """
 
 from __future__ import annotations
 
+import contextlib
 from collections import Counter
 
 import numpy as np
@@ -26,6 +27,13 @@ from skilltransfer.policy import load_policy
 from skilltransfer.provenance import provenance
 from skilltransfer.registry import Registry
 from skilltransfer.rollouts import RolloutLogger
+from skilltransfer.rollouts.video import (
+    VIDEO_SIZE,
+    FilmedEnv,
+    Mp4Writer,
+    check_rendering,
+    video_fps,
+)
 from skilltransfer.workflows.arguments import split_from
 from skilltransfer.workflows.checks import check_run_folder
 from skilltransfer.workflows.skill_agent import evaluated_settings_line
@@ -74,15 +82,24 @@ def main(argv: list[str]) -> int:
         "provenance": provenance(),
     }
     write_json(run_dir / "run.json", run_info)
+    if cfg.video:
+        check_rendering(env)  # no GL backend: one line now, not after the episodes
     recorder = RolloutLogger(run_dir / "rollouts", meta, env=env, render=cfg.rollouts.render)
     tracked = tracker(task_info(cfg.task).family)  # None: the task defines no planar position
     track = (lambda: tracked.position(env)) if tracked is not None else None
     results = []
-    try:
+    with contextlib.ExitStack() as stack:
+        stack.callback(recorder.close)
+        stepped = env
+        if cfg.video:
+            video = stack.enter_context(
+                Mp4Writer(run_dir / "video.mp4", *VIDEO_SIZE, video_fps(env))
+            )
+            stepped = FilmedEnv(env, video, *VIDEO_SIZE)
         for episode in range(cfg.episodes):
             results.append(
                 run_episode(
-                    env,
+                    stepped,
                     flatten,
                     lambda o: policy.act(o, deterministic=cfg.deterministic),
                     recorder,
@@ -91,8 +108,6 @@ def main(argv: list[str]) -> int:
                     track=track,
                 )
             )
-    finally:
-        recorder.close()
 
     returns = [r.return_ for r in results]
     summary = {
@@ -106,6 +121,8 @@ def main(argv: list[str]) -> int:
         "returns": returns,
         "lengths": [r.length for r in results],
     }
+    if cfg.video:
+        summary["video"] = {"path": str(video.path), "frames": video.frames}
     if cfg.task.startswith("multigoal"):
         summary.update(_multigoal_summary(env, results))
         if cfg.figure:
@@ -143,6 +160,8 @@ def main(argv: list[str]) -> int:
         print(line)
     if "figure" in summary:
         print(f"figure: {summary['figure']}")
+    if "video" in summary:
+        print(f"video: {summary['video']['path']} ({summary['video']['frames']} frames)")
     print(f"rollouts, summary.json and run.json in {run_dir}")
     return 0
 

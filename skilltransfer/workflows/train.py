@@ -34,6 +34,13 @@ from skilltransfer.registry import Checkpoint, Registry
 from skilltransfer.registry.folder import UnsafeFile, write_atomic
 from skilltransfer.replay import REPLAY_FILE, ReplayBuffer
 from skilltransfer.rollouts import RolloutLogger
+from skilltransfer.rollouts.video import (
+    VIDEO_SIZE,
+    FilmedEnv,
+    Mp4Writer,
+    check_rendering,
+    video_fps,
+)
 from skilltransfer.runlog import RunLog
 from skilltransfer.schema import TrainCommon
 from skilltransfer.workflows.checks import (
@@ -56,6 +63,7 @@ TRAIN_FIELDS = [
 ]
 EVAL_SEED_OFFSET = 10_000
 RECENTRE_SEED_OFFSET = 20_000  # the value samples of q_recentre: not the agent's stream
+VIDEO_SEED_OFFSET = 30_000  # video episodes: their own env, so evaluations stay as without
 # The expected wall time is measured, not guessed: once this many updates are done (the first
 # ones run as fast as the later ones: the buffer's size does not change an update's cost).
 ESTIMATE_AFTER_UPDATES = 1000
@@ -218,6 +226,11 @@ class Trainer:
         self.min_replay, self.updates_per_step = cfg.train.min_replay, cfg.train.updates_per_step
         self.log_interval, self.save_interval = cfg.train.log_interval, cfg.train.save_interval
         self.eval_interval = cfg.eval.interval
+        self.video_interval = cfg.video.interval
+        self.video_env = None
+        if self.video_interval:
+            self.video_env = make_env(cfg.task, seed=cfg.seed + VIDEO_SEED_OFFSET)
+            check_rendering(self.video_env)  # no GL backend: one line before any training
         # compare-transfer: a fresh evaluation of the final policy, more episodes than a point
         self.final_episodes = int(getattr(cfg, "final_episodes", 0))
 
@@ -382,6 +395,8 @@ class Trainer:
             self.close_window()
         if steps % self.eval_interval == 0 and steps < total:
             self.evaluate()
+        if self.video_interval and steps % self.video_interval == 0:
+            self.record_video()
         if self.save_interval and steps % self.save_interval == 0 and steps < total:
             self.close_window()  # never save weights that produced a NaN
             self.save(final=False)
@@ -432,6 +447,19 @@ class Trainer:
             f"final evaluation: mean return {result['return_mean']:.4g} over {len(returns)} "
             "episodes"
         )
+
+    def record_video(self) -> None:
+        """One evaluation episode of the current policy (eval.deterministic), filmed into
+        videos/step_N.mp4; on its own environment, and neither logged nor counted."""
+        deterministic = bool(self.cfg.eval.deterministic)
+        path = self.run_dir / "videos" / f"step_{self.env_steps}.mp4"
+        with Mp4Writer(path, *VIDEO_SIZE, video_fps(self.video_env)) as video:
+            run_episode(
+                FilmedEnv(self.video_env, video, *VIDEO_SIZE),
+                self.flatten,
+                lambda o: self.agent.act(o, deterministic=deterministic),
+            )
+        self.log.write(f"video at step {self.env_steps}: {path} ({video.frames} frames)")
 
     def evaluate(self) -> None:
         began = time.perf_counter()
@@ -565,6 +593,8 @@ class Trainer:
 
     def close(self) -> None:
         self.log.close()
+        if self.video_env is not None and hasattr(self.video_env, "close"):
+            self.video_env.close()
         for recorder in (self.eval_recorder, self.train_recorder):
             if recorder is not None:
                 recorder.close()
