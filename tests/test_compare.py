@@ -174,7 +174,7 @@ def test_compare_transfer_user_errors(pretrained, capsys):
     assert main(["compare-transfer", "task=multigoal", "scratch=false"]) == 2
     assert "scratch=false needs at least one --from" in capsys.readouterr().err
     assert main(["compare-transfer", "--from", "base", "task=cheetah_run"]) == 2
-    assert "does not match" in capsys.readouterr().err
+    assert "base@v1 is a multigoal skill" in capsys.readouterr().err
     assert main(["compare-transfer", "--runs", str(pretrained / "nowhere")]) == 2
     assert "nowhere" in capsys.readouterr().err
     # a plain pretrain folder is no comparison: refused, nothing written into it
