@@ -1,17 +1,20 @@
-"""What a training run shows and keeps: a progress bar or plain lines, CSVs, TensorBoard.
+"""What a training run shows and keeps: a progress bar or plain lines, CSVs, TensorBoard, W&B.
 
 On a TTY a tqdm bar carries the live return and losses; otherwise one plain line per log
 interval, so CI logs and `nohup` files stay readable. Every row also goes to `metrics.csv`
-(training) or `eval.csv` (evaluations) in the run folder, and to TensorBoard when asked.
+(training) or `eval.csv` (evaluations) in the run folder, and its numbers as the scalars
+`train/<key>` and `eval/<key>` at step env_steps to TensorBoard and Weights & Biases when asked.
 """
 
 from __future__ import annotations
 
 import csv
+import os
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 from tqdm import tqdm
 
@@ -43,6 +46,34 @@ class _Csv:
         self._file.close()
 
 
+@dataclass
+class WandbSettings:
+    """A Weights & Biases run for this training run (its files in the run folder unless
+    WANDB_DIR says otherwise)."""
+
+    project: str
+    mode: str | None = None  # None: wandb's own (WANDB_MODE, else online)
+    config: dict = field(default_factory=dict)
+
+
+def _start_wandb(settings: WandbSettings, run_dir: Path) -> Any:
+    try:
+        import wandb
+    except ImportError:
+        raise UserError(
+            "wandb=true needs the wandb package: pip install 'skilltransfer[wandb]'"
+        ) from None
+    # as a dict: mypy checks these against wandb's stubs only where the extra is installed
+    options: dict[str, Any] = {
+        "project": settings.project,
+        "mode": settings.mode,
+        "dir": os.environ.get("WANDB_DIR") or str(run_dir),
+        "name": run_dir.name,
+        "config": settings.config,
+    }
+    return wandb.init(**options)
+
+
 class RunLog:
     """Progress display plus the run folder's metrics.csv / eval.csv (and TensorBoard)."""
 
@@ -54,6 +85,7 @@ class RunLog:
         tensorboard: bool = False,
         description: str = "train",
         start_step: int = 0,
+        wandb: WandbSettings | None = None,
     ) -> None:
         self.run_dir = run_dir
         self.metrics = _Csv(run_dir / "metrics.csv", train_fields)
@@ -82,6 +114,7 @@ class RunLog:
                     "pip install 'skilltransfer[tensorboard]'"
                 ) from None
             self.tb = SummaryWriter(str(run_dir / "tensorboard"))
+        self.wandb = _start_wandb(wandb, run_dir) if wandb is not None else None
 
     def advance(self, env_steps: int) -> None:
         if self.bar is not None:
@@ -90,7 +123,7 @@ class RunLog:
 
     def train(self, row: dict) -> None:
         self.metrics.write(row)
-        self._to_tensorboard("train", row)
+        self._to_loggers("train", row)
         shown = {k: row[k] for k in ("return", "q_loss", "q_mean") if row.get(k) is not None}
         if self.bar is not None:
             self.bar.set_postfix({k: f"{v:.3g}" for k, v in shown.items()}, refresh=False)
@@ -101,7 +134,7 @@ class RunLog:
 
     def evaluation(self, row: dict) -> None:
         self.evals.write(row)
-        self._to_tensorboard("eval", row)
+        self._to_loggers("eval", row)
         self.write(
             f"eval at step {row['env_steps']}: return {row['return_mean']:.4g} "
             f"+- {row['return_std']:.3g} over {row['episodes']} episodes"
@@ -113,12 +146,21 @@ class RunLog:
         else:
             print(line, file=sys.stderr, flush=True)
 
-    def _to_tensorboard(self, group: str, row: dict) -> None:
-        if self.tb is None:
+    def _to_loggers(self, group: str, row: dict) -> None:
+        """The row's numbers as `group/key` scalars at its env step, to each logger asked for."""
+        if self.tb is None and self.wandb is None:
             return
-        for key, value in row.items():
-            if key != "env_steps" and isinstance(value, int | float):
-                self.tb.add_scalar(f"{group}/{key}", value, row["env_steps"])
+        scalars = {
+            f"{group}/{key}": value
+            for key, value in row.items()
+            if key != "env_steps" and isinstance(value, int | float)
+        }
+        step = row["env_steps"]
+        if self.tb is not None:
+            for name, value in scalars.items():
+                self.tb.add_scalar(name, value, step)
+        if self.wandb is not None:  # train and eval rows of one step share it: steps never fall
+            self.wandb.log(scalars, step=step)
 
     def close(self) -> None:
         if self.bar is not None:
@@ -127,3 +169,5 @@ class RunLog:
         self.evals.close()
         if self.tb is not None:
             self.tb.close()
+        if self.wandb is not None:
+            self.wandb.finish()

@@ -75,6 +75,15 @@ class TrainCommon:
     tensorboard: bool = option(
         False, "also log to TensorBoard (pip install 'skilltransfer[tensorboard]')"
     )
+    wandb: bool = option(
+        False, "also log to Weights & Biases (pip install 'skilltransfer[wandb]'): the same scalars"
+    )
+    wandb_project: str = option("skilltransfer", "W&B project (with wandb=true)")
+    wandb_mode: str | None = option(
+        None,
+        "W&B mode; null = wandb's own (WANDB_MODE, else online)",
+        choices=("online", "offline", "disabled"),
+    )
     agent: SQLConfig = option(factory=SQLConfig)
 
 

@@ -41,7 +41,7 @@ from skilltransfer.rollouts.video import (
     check_rendering,
     video_fps,
 )
-from skilltransfer.runlog import RunLog
+from skilltransfer.runlog import RunLog, WandbSettings
 from skilltransfer.schema import TrainCommon
 from skilltransfer.workflows.checks import (
     check_can_save,
@@ -285,8 +285,13 @@ class Trainer:
             if cfg.rollouts.train_every
             else None
         )
+        wandb = (
+            WandbSettings(cfg.wandb_project, cfg.wandb_mode, self.config_dict)
+            if cfg.wandb
+            else None
+        )
         self.log = RunLog(
-            run_dir, cfg.steps, TRAIN_FIELDS, bool(cfg.tensorboard), cfg.task, self.env_steps
+            run_dir, cfg.steps, TRAIN_FIELDS, bool(cfg.tensorboard), cfg.task, self.env_steps, wandb
         )
         self.log.write(f"agent: {self.impl} implementation ({impl_reason})")
         for note in init.notes if init is not None else ():
