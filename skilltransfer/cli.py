@@ -94,7 +94,8 @@ def check_options(command: str, rest: list[str]) -> None:
 
     if command == "compare-transfer" and "--runs" in rest:
         return  # its own parser: --runs DIR [DIR ...]
-    split_from([arg for arg in rest if not (command == "evaluate" and arg == "--json")])
+    own = {"evaluate": ("--json",), "pretrain": ("--multirun", "-m")}.get(command, ())
+    split_from([arg for arg in rest if arg not in own])
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -29,19 +29,17 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import TextIO
 
-from hydra._internal.hydra import Hydra
-from hydra._internal.utils import create_config_search_path
-from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.utils import JobStatus
 from omegaconf import DictConfig, OmegaConf
 
-from skilltransfer.config import CONF_DIR, load_config, save_config, task_defaults_overrides
+from skilltransfer.config import load_config, save_config, task_defaults_overrides
 from skilltransfer.errors import UserError
 from skilltransfer.provenance import provenance
 from skilltransfer.registry import WEIGHTS_FILE, Checkpoint
 from skilltransfer.report import build_report, few_seeds_warning, find_runs, group_by_arm
 from skilltransfer.report.runs import code_state_of
+from skilltransfer.workflows import launch
 from skilltransfer.workflows.arguments import split_from
 from skilltransfer.workflows.checks import check_run_folder
 from skilltransfer.workflows.finetune import TRANSFER_PARTS, prepare, transfer_variant
@@ -262,18 +260,8 @@ def _warn_few_seeds(paths: dict[str, Path]) -> None:
 
 
 def multirun(overrides: list[str]) -> list:
-    """Hydra's multirun, in-process: the same launcher machinery as `--multirun`."""
-    GlobalHydra.instance().clear()
-    hydra = Hydra.create_main_hydra2(
-        task_name="compare_job", config_search_path=create_config_search_path(str(CONF_DIR))
-    )
-    try:
-        returns = hydra.multirun(
-            config_name="compare_job", task_function=run_job, overrides=overrides
-        )
-    finally:
-        GlobalHydra.instance().clear()
-    return [job for batch in returns for job in batch]
+    """The sweep's runs through Hydra's launcher (skilltransfer.workflows.launch)."""
+    return launch.multirun("compare_job", run_job, overrides)
 
 
 def rebuild(argv: list[str]) -> int:

@@ -8,10 +8,17 @@ nothing saved is ever written over. Other keys may only repeat the checkpoint's 
 replay buffer saved beside the checkpoint (`train.save_replay`, in the run folder the
 checkpoint's metadata names) is restored when it matches; else the resumed run refills
 `train.min_replay` transitions first, and says so.
+
+`--multirun` sends the run through a Hydra launcher instead (`hydra/launcher=slurm`: SLURM via
+submitit, conf/hydra/launcher/slurm.yaml): every check runs here, before submission; the
+folder (hydra.run.dir, else runs/<time>_pretrain_<task>) then holds the launcher's files and
+the run itself in `0/`.
 """
 
 from __future__ import annotations
 
+from hydra.core.hydra_config import HydraConfig
+from hydra.core.utils import JobStatus
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from skilltransfer.config import load_config, save_config, saved_config
@@ -24,6 +31,7 @@ from skilltransfer.workflows.checks import (
     check_run_folder,
     require_training_metadata,
 )
+from skilltransfer.workflows.launch import multirun
 from skilltransfer.workflows.skill_agent import resumed_settings_line
 from skilltransfer.workflows.train import Initialisation, train
 
@@ -32,12 +40,59 @@ ALL_PARTS = ("q", "q_target", "sampler", "q_optim", "sampler_optim")
 RUNTIME_KEYS = ("registry", "threads", "device", "tensorboard", "resume", "hydra", "steps")
 
 
+LAUNCH_OPTIONS = ("--multirun", "-m")
+
+
 def main(argv: list[str]) -> int:
-    refs, overrides = split_from(argv)
+    refs, overrides = split_from([arg for arg in argv if arg not in LAUNCH_OPTIONS])
     if refs:
         raise UserError("pretrain takes no --from; to start from a checkpoint: finetune --from REF")
-    run(overrides)
+    if any(arg in LAUNCH_OPTIONS for arg in argv):
+        submit(overrides)
+    else:
+        run(overrides)
     return 0
+
+
+def submit(overrides: list[str]) -> str:
+    """`--multirun`: this one run as a job of the launcher the overrides choose; every key,
+    range and the run folder are checked first, so a mistake never waits in a queue."""
+    launcher = [o for o in overrides if o.startswith(("hydra/launcher=", "hydra.launcher."))]
+    keys = [o for o in overrides if o not in launcher]
+    sweeps = [o for o in keys if _is_sweep(o)]
+    if sweeps:
+        raise UserError(
+            f"pretrain --multirun sends one run; {sweeps[0]} asks for several (seeds side by "
+            "side: compare-transfer task=T seeds=N, which also takes hydra/launcher=slurm)"
+        )
+    cfg, run_dir = load_config("pretrain", keys)
+    check_run_folder(run_dir)
+    if cfg.resume:
+        raise UserError("pretrain --multirun starts new runs; resume=REF runs without it")
+    folder = run_dir.resolve()
+    sweep = [*keys, *launcher, f"hydra.sweep.dir={folder}", "hydra.sweep.subdir=0"]
+    print(f"pretrain --multirun: one run of {cfg.task} in {folder / '0'}", flush=True)
+    (result,) = multirun("pretrain_job", run_job, sweep)
+    if result.status != JobStatus.COMPLETED:
+        raise UserError(f"the launched run failed: {result._return_value}")
+    return str(result.return_value)
+
+
+def _is_sweep(override: str) -> bool:
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        (parsed,) = OverridesParser.create().parse_overrides([override])
+    except Exception:  # load_config reports a malformed override in its own words
+        return False
+    return parsed.is_sweep_override()
+
+
+def run_job(cfg: DictConfig) -> str:
+    """The launched job (on a cluster node, perhaps): the plain pretrain in the job's folder."""
+    run_dir = HydraConfig.get().runtime.output_dir
+    overrides = [o for o in HydraConfig.get().overrides.task if not o.startswith("hydra")]
+    return run([*overrides, f"hydra.run.dir={run_dir}"]).ref
 
 
 def run(overrides: list[str]) -> Checkpoint:
