@@ -98,3 +98,12 @@ def test_a_mujoco_episode_is_filmed_offscreen(tmp_path):
     result = json.loads(done.stdout.strip().splitlines()[-1])
     assert result == {"length": 5, "frames": 6, "fps": 100.0}  # real time: 0.01 s per step
     assert frames_in(tmp_path / "cheetah.mp4") == (6, (64, 48))
+
+
+def test_a_resume_may_add_a_video_interval(workdir, capsys):
+    """What a run reports is not what it computes: a resume takes video.interval as given."""
+    argv = ["pretrain", "task=multigoal", "name=r", "eval.interval=60", *TINY]
+    assert main([*argv, "steps=60", "hydra.run.dir=first"]) == 0
+    resumed = ["pretrain", "resume=r", "steps=100", "video.interval=50", "hydra.run.dir=second"]
+    assert main(resumed) == 0
+    assert [v.name for v in (workdir / "second" / "videos").iterdir()] == ["step_100.mp4"]

@@ -36,8 +36,10 @@ from skilltransfer.workflows.skill_agent import resumed_settings_line
 from skilltransfer.workflows.train import Initialisation, train
 
 ALL_PARTS = ("q", "q_target", "sampler", "q_optim", "sampler_optim")
+# What a run reports (loggers, videos), not what it computes: a resume takes them as given.
+LOGGING_KEYS = ("tensorboard", "wandb", "wandb_project", "wandb_mode", "video")
 # Keys that change how a run executes, not what it computes: a resume takes them as given.
-RUNTIME_KEYS = ("registry", "threads", "device", "tensorboard", "resume", "hydra", "steps")
+RUNTIME_KEYS = ("registry", "threads", "device", "resume", "hydra", "steps", *LOGGING_KEYS)
 
 
 LAUNCH_OPTIONS = ("--multirun", "-m")
@@ -145,8 +147,8 @@ def resume(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, Initialis
         )
     with open_dict(stored):
         stored.registry = cfg.registry
-        for key in ("threads", "device", "tensorboard"):
-            if any(o.split("=", 1)[0].lstrip("+") == key for o in overrides):
+        for key in ("threads", "device", *LOGGING_KEYS):
+            if any(o.split("=", 1)[0].lstrip("+").split(".")[0] == key for o in overrides):
                 stored[key] = cfg[key]
         if any(o.startswith("steps=") for o in overrides):
             stored.steps = cfg.steps
