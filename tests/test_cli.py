@@ -253,16 +253,17 @@ def test_a_run_says_its_steps_then_a_measured_wall_time(workdir, capsys, monkeyp
     from skilltransfer.workflows import train
 
     monkeypatch.setattr(train, "ESTIMATE_AFTER_UPDATES", 30)
-    argv = ["pretrain", "task=multigoal", "hydra.run.dir=run", "agent.hidden=[16,16]", *TINY]
-    assert main([*argv, "steps=200", "threads=1"]) == 0
+    argv = ["pretrain", "task=multigoal", "hydra.run.dir=run", "agent.hidden=[16,16]"]
+    argv += ["steps=400", "train.min_replay=50", "eval.interval=150", "eval.episodes=1"]
+    assert main([*argv, "train.log_interval=60", "threads=1"]) == 0
     err = capsys.readouterr().err.splitlines()
-    start = "200 env steps to go (steps=200); the expected wall time follows the first 30 updates"
+    start = "400 env steps to go (steps=400); the expected wall time follows the first 30 updates"
     assert start in err
     # Updates start at step 50; 60-120 is the first window in which every step updated (61
-    # updates >= 30): measured there, once, with the one evaluation left (the final one).
+    # updates >= 30): measured there, once; evaluations left at 150, 300 and the final one.
     (line,) = [line for line in err if line.startswith("expected wall time")]
     pattern = (
-        r"expected wall time: about \d+ s more for the 80 steps left \(measured: \d+ env "
-        r"steps/s over steps 60-120, 1 evaluation of about [\d.]+ s\)"
+        r"expected wall time: about \d+ s more for the 280 steps left \(measured: \d+ env "
+        r"steps/s over steps 60-120, 3 evaluations of about [\d.]+ s\)"
     )
     assert re.fullmatch(pattern, line), line

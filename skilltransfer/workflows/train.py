@@ -401,7 +401,9 @@ class Trainer:
         if steps % self.eval_interval == 0 and steps < total:
             self.evaluate()
         if self.video_interval and steps % self.video_interval == 0:
+            began = time.perf_counter()
             self.record_video()
+            self.window_eval_s += time.perf_counter() - began  # not training time either
         if self.save_interval and steps % self.save_interval == 0 and steps < total:
             self.close_window()  # never save weights that produced a NaN
             self.save(final=False)
@@ -491,7 +493,7 @@ class Trainer:
         self.recent_returns.clear()
         self.window_first_update = self.agent.updates
         self.window_steps = 0
-        self.window_eval_s = 0.0  # evaluations inside the window: not training time
+        self.window_eval_s = 0.0  # evaluations and videos inside the window: not training time
         self.window_start = time.perf_counter()
 
     def close_window(self) -> None:
@@ -538,12 +540,15 @@ class Trainer:
         basis += f"-{self.env_steps}"
         if self.eval_seconds:
             interval = self.eval_interval
-            evaluations = len(range(self.env_steps + interval, self.total_steps, interval)) + 1
+            following = (self.env_steps // interval + 1) * interval  # the next scheduled one
+            evaluations = len(range(following, self.total_steps, interval)) + 1  # + the final
             evaluations += self.final_episodes / max(self.cfg.eval.episodes, 1)
             each = float(np.mean(self.eval_seconds))
             left += evaluations * each
             word = "evaluation" if evaluations == 1 else "evaluations"
             basis += f", {evaluations:.3g} {word} of about {each:.1f} s"
+        if self.video_interval:
+            basis += "; videos not counted"
         self.log.write(
             f"expected wall time: about {_duration(left)} more for the {steps_left} steps left "
             f"(measured: {basis})"
