@@ -71,7 +71,13 @@ def _start_wandb(settings: WandbSettings, run_dir: Path) -> Any:
         "name": run_dir.name,
         "config": settings.config,
     }
-    return wandb.init(**options)
+    try:
+        return wandb.init(**options)
+    except Exception as error:  # no login, no network in online mode: wandb's errors are many
+        first = str(error).strip().splitlines()[0] if str(error).strip() else repr(error)
+        raise UserError(
+            f"wandb=true could not start a W&B run ({first}); `wandb login`, or wandb_mode=offline"
+        ) from None
 
 
 class RunLog:

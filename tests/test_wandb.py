@@ -74,3 +74,18 @@ def test_wandb_missing_is_one_line(workdir, monkeypatch, capsys):
     assert main(argv) == 2
     (err,) = capsys.readouterr().err.strip().splitlines()  # one line, before any training
     assert err.endswith("wandb=true needs the wandb package: pip install 'skilltransfer[wandb]'")
+
+
+def test_wandb_that_cannot_start_is_one_line(workdir, monkeypatch, capsys):
+    import sys
+    import types
+
+    def init(**_):
+        raise RuntimeError("api_key not configured (no-tty)\nmore detail")
+
+    monkeypatch.setitem(sys.modules, "wandb", types.SimpleNamespace(init=init))
+    argv = ["pretrain", "task=multigoal", "steps=10", "hydra.run.dir=run", "wandb=true"]
+    assert main(argv) == 2
+    (err,) = capsys.readouterr().err.strip().splitlines()
+    assert "could not start a W&B run (api_key not configured (no-tty))" in err
+    assert err.endswith("`wandb login`, or wandb_mode=offline")
