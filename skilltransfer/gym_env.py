@@ -7,17 +7,25 @@ records them, a float32 Box action space, `terminated` when the task ends the ep
 `render_mode="rgb_array"` frames (MuJoCo's offscreen renderer; a drawing for multigoal). So a
 `Policy` acts on it directly, and Stable-Baselines3 or CleanRL can train on any catalog task.
 
+Importing this module registers every catalog task with Gymnasium as `skilltransfer/<task>`
+(`gymnasium.make("skilltransfer/walker_walk")`; without the import,
+`gymnasium.make("skilltransfer.gym_env:skilltransfer/walker_walk")` imports it first: Gymnasium
+1.x loads no plugins by entry point). `make_vec_env(task, n, seed)` is n of them in one
+`SyncVectorEnv`, seeded seed, seed + 1, ...
+
 Needs the optional extra: `pip install 'skilltransfer[gym]'`.
 """
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
 
 from skilltransfer.envs import ObservationFlattener, episode_steps, make_env, task_info
 from skilltransfer.errors import UserError
+from skilltransfer.rollouts.video import render_frame
 
 try:
     import gymnasium
@@ -50,6 +58,34 @@ def make_gym_env(
     return SkillTransferEnv(task, seed, render_mode)
 
 
+def make_vec_env(task: str, n: int, seed: int = 0) -> gymnasium.vector.SyncVectorEnv:
+    """`n` copies of `make_gym_env(task)` stepped together (gymnasium's SyncVectorEnv; each
+    finished episode restarts on the next step), copy i seeded `seed + i`."""
+    if n < 1:
+        raise UserError(f"make_vec_env needs n >= 1, got {n}")
+    make_gym_env(task, seed=seed).close()  # the checks (task, gymnasium) before any copy
+    return gymnasium.vector.SyncVectorEnv(
+        [functools.partial(make_gym_env, task, seed + i) for i in range(n)]
+    )
+
+
+def register_envs() -> list[str]:
+    """Register every catalog task as `skilltransfer/<task>` (idempotent); the ids. The names
+    come from the committed tasks table, so importing this module builds no environment."""
+    from skilltransfer.commands.tasks import recorded_rows
+
+    ids = []
+    for row in recorded_rows():
+        env_id = f"{NAMESPACE}/{row['name']}"
+        if env_id not in gymnasium.registry:
+            gymnasium.register(
+                env_id, entry_point=f"{__name__}:make_gym_env", kwargs={"task": row["name"]}
+            )
+        ids.append(env_id)
+    return ids
+
+
+NAMESPACE = "skilltransfer"
 _Base = gymnasium.Env if gymnasium is not None else object
 
 
@@ -111,10 +147,7 @@ class SkillTransferEnv(_Base):  # type: ignore[misc, valid-type]
         if self.render_mode != "rgb_array":
             return None
         height, width = RENDER_SIZE
-        physics = getattr(self._env, "physics", None)
-        if physics is None:
-            return _draw_plane(self._env.unwrapped, height, width)
-        return physics.render(height=height, width=width, camera_id=0)
+        return render_frame(self._env, width, height)
 
     def close(self) -> None:
         if hasattr(self._env, "close"):
@@ -128,21 +161,5 @@ def _control_fps(env) -> int | None:
     return None
 
 
-def _draw_plane(task, height: int, width: int) -> np.ndarray:
-    """A frame of a 2-D point task (multigoal): goals as rings, paying ones filled, the point."""
-    frame = np.full((height, width, 3), 255, np.uint8)
-    bound = float(task.bound)
-    scale = (min(height, width) - 1) / (2 * bound)
-    rows, cols = np.mgrid[0:height, 0:width]
-    x = (cols - (width - 1) / 2) / scale
-    y = ((height - 1) / 2 - rows) / scale
-    for goal in task.cost_goals:
-        distance = np.hypot(x - goal[0], y - goal[1])
-        paying = any(np.allclose(goal, g) for g in task.paying_goals)
-        inside = (
-            distance < task.goal_radius if paying else np.abs(distance - task.goal_radius) < 0.08
-        )
-        frame[inside] = (80, 160, 80) if paying else (120, 120, 120)
-    position = task._position
-    frame[np.hypot(x - position[0], y - position[1]) < 0.25] = (200, 30, 30)
-    return frame
+if gymnasium is not None:
+    register_envs()

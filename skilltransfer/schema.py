@@ -53,6 +53,16 @@ class RolloutsSection:
 
 
 @dataclass
+class VideoSection:
+    interval: int = option(
+        0,
+        "env steps between videos of one evaluation episode (run folder/videos/step_N.mp4); "
+        "0 = none; MuJoCo tasks need MUJOCO_GL=egl or osmesa",
+        ge=0,
+    )
+
+
+@dataclass
 class TrainCommon:
     """Keys shared by pretrain, finetune and compare-transfer's runs."""
 
@@ -65,8 +75,18 @@ class TrainCommon:
     train: TrainSection = option(factory=TrainSection)
     eval: EvalSection = option(factory=EvalSection)
     rollouts: RolloutsSection = option(factory=RolloutsSection)
+    video: VideoSection = option(factory=VideoSection)
     tensorboard: bool = option(
         False, "also log to TensorBoard (pip install 'skilltransfer[tensorboard]')"
+    )
+    wandb: bool = option(
+        False, "also log to Weights & Biases (pip install 'skilltransfer[wandb]'): the same scalars"
+    )
+    wandb_project: str = option("skilltransfer", "W&B project (with wandb=true)")
+    wandb_mode: str | None = option(
+        None,
+        "W&B mode; null = wandb's own (WANDB_MODE, else online)",
+        choices=("online", "offline", "disabled"),
     )
     agent: SQLConfig = option(factory=SQLConfig)
 
@@ -166,6 +186,11 @@ class EvaluateConfig:
     device: str = option("cpu", DEVICES_HELP)
     threads: int = option(0, "torch threads; 0 = the free cores", ge=0)
     rollouts: EvaluateRollouts = option(factory=EvaluateRollouts)
+    video: bool = option(
+        False,
+        "an mp4 of the evaluated episodes (run folder/video.mp4; needs MUJOCO_GL=egl or "
+        "osmesa for MuJoCo tasks)",
+    )
     figure: bool = option(True, "multigoal only: trajectories over the cost contours")
 
 

@@ -92,7 +92,9 @@ def test_evaluate_defaults_to_the_checkpoints_task(workdir, capsys):
     )
     capsys.readouterr()
     assert main(["evaluate", "--from", "one", "task=cheetah_run", "hydra.run.dir=e3"]) == 2
-    assert "does not match" in error_line(capsys)
+    line = error_line(capsys)
+    assert "one@v1 is a multigoal skill" in line and "cheetah_run is a cheetah task" in line
+    assert line.endswith("valid target tasks: multigoal, multigoal_single")
 
 
 def test_json_outputs_are_pure_json(pretrained, capfd):
@@ -188,3 +190,80 @@ def test_option_errors_and_help_come_before_the_heavy_imports(argv):
         assert code == "0" and "keys (default, description [valid range]):" in done.stdout
     else:
         assert code == "2" and done.stderr.count("\n") == 1 and "error:" in done.stderr
+
+
+def _help_row(text: str, key: str) -> str:
+    return next(line for line in text.splitlines() if line.split()[:1] == [key])
+
+
+@pytest.mark.parametrize(
+    ("task", "expected"),
+    [
+        (
+            "walker_walk",
+            {
+                "agent.batch_size": "256*",
+                "agent.q_lr": "0.001*",
+                "agent.reward_scale": "100.0*",
+                "steps": "100000*",
+            },
+        ),
+        (
+            "cheetah_run",
+            {
+                "agent.double_q": "True*",
+                "agent.svgd_space": "'pretanh'*",
+                "agent.tau": "0.005*",
+                "agent.reward_scale": "30.0*",
+                "agent.batch_size": "128",  # not in cheetah.yaml: the schema's default
+            },
+        ),
+    ],
+)
+def test_help_with_a_task_shows_its_family_defaults(task, expected, capsys):
+    assert main(["pretrain", f"task={task}", "--help"]) == 0
+    out = capsys.readouterr().out
+    family = task.split("_")[0]
+    assert f"from conf/task_defaults/{family}.yaml" in out
+    for key, shown in expected.items():
+        assert _help_row(out, key).split()[1] == shown, _help_row(out, key)
+
+
+def test_help_with_a_task_does_not_build_environments_or_import_torch():
+    done = subprocess.run(
+        [sys.executable, "-c", FAST_FAILURE, "finetune", "task=walker_walk", "--help"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    code, *heavy = done.stdout.strip().splitlines()[-1].split()
+    assert code == "0" and heavy == [], (done.stdout[-500:], done.stderr)
+    assert "agent.batch_size" in done.stdout and "256*" in done.stdout
+
+
+def test_help_with_an_unknown_task_names_close_ones(capsys):
+    assert main(["pretrain", "task=walker_wlak", "--help"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "walker_walk" in err
+
+
+def test_a_run_says_its_steps_then_a_measured_wall_time(workdir, capsys, monkeypatch):
+    import re
+
+    from skilltransfer.workflows import train
+
+    monkeypatch.setattr(train, "ESTIMATE_AFTER_UPDATES", 30)
+    argv = ["pretrain", "task=multigoal", "hydra.run.dir=run", "agent.hidden=[16,16]"]
+    argv += ["steps=400", "train.min_replay=50", "eval.interval=150", "eval.episodes=1"]
+    assert main([*argv, "train.log_interval=60", "threads=1"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    start = "400 env steps to go (steps=400); the expected wall time follows the first 30 updates"
+    assert start in err
+    # Updates start at step 50; 60-120 is the first window in which every step updated (61
+    # updates >= 30): measured there, once; evaluations left at 150, 300 and the final one.
+    (line,) = [line for line in err if line.startswith("expected wall time")]
+    pattern = (
+        r"expected wall time: about \d+ s more for the 280 steps left \(measured: \d+ env "
+        r"steps/s over steps 60-120, 3 evaluations of about [\d.]+ s\)"
+    )
+    assert re.fullmatch(pattern, line), line

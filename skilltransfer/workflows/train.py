@@ -35,7 +35,14 @@ from skilltransfer.registry.commits import VersionGone
 from skilltransfer.registry.folder import UnsafeFile, write_atomic
 from skilltransfer.replay import REPLAY_FILE, ReplayBuffer
 from skilltransfer.rollouts import RolloutLogger
-from skilltransfer.runlog import RunLog
+from skilltransfer.rollouts.video import (
+    VIDEO_SIZE,
+    FilmedEnv,
+    Mp4Writer,
+    check_rendering,
+    video_fps,
+)
+from skilltransfer.runlog import RunLog, WandbSettings
 from skilltransfer.schema import SEED_LIMIT, TrainCommon
 from skilltransfer.workflows.checks import (
     load_agent_state,
@@ -59,8 +66,12 @@ TRAIN_FIELDS = [
 ]
 EVAL_SEED_OFFSET = 10_000
 RECENTRE_SEED_OFFSET = 20_000  # the value samples of q_recentre: not the agent's stream
+VIDEO_SEED_OFFSET = 30_000  # video episodes: their own env, so evaluations stay as without
 # every derived seed stays within what numpy and dm_control take (schema.SEED_LIMIT says why)
-assert SEED_LIMIT + max(EVAL_SEED_OFFSET, RECENTRE_SEED_OFFSET) < 2**32
+assert SEED_LIMIT + max(EVAL_SEED_OFFSET, RECENTRE_SEED_OFFSET, VIDEO_SEED_OFFSET) < 2**32
+# The expected wall time is measured, not guessed: once this many updates are done (the first
+# ones run as fast as the later ones: the buffer's size does not change an update's cost).
+ESTIMATE_AFTER_UPDATES = 1000
 
 
 class NonFiniteError(RuntimeError):
@@ -233,12 +244,19 @@ class Trainer:
         self.min_replay, self.updates_per_step = cfg.train.min_replay, cfg.train.updates_per_step
         self.log_interval, self.save_interval = cfg.train.log_interval, cfg.train.save_interval
         self.eval_interval = cfg.eval.interval
+        self.video_interval = cfg.video.interval
+        self.video_env = None
+        if self.video_interval:
+            self.video_env = make_env(cfg.task, seed=cfg.seed + VIDEO_SEED_OFFSET)
+            check_rendering(self.video_env)  # no GL backend: one line before any training
         # compare-transfer: a fresh evaluation of the final policy, more episodes than a point
         self.final_episodes = int(getattr(cfg, "final_episodes", 0))
 
         self.env_steps, self.episodes, self.version = 0, 0, None
         self.stop: StopSignals | None = None  # set while `run` or `run_frozen` listens
         self.eval_history: list[dict] = []
+        self.eval_seconds: list[float] = []  # each evaluation's wall time, for the estimate
+        self.estimated = False
         self.resumed_from: str | None = None
         if init is not None:
             load_agent_state(self.agent, init.checkpoint, init.tensors, init.extra, init.parts)
@@ -250,6 +268,7 @@ class Trainer:
                     self.version = init.checkpoint.version
                 else:  # finished, or from another registry: never written over
                     self.resumed_from = init.reference
+        self.updates_at_start = self.agent.updates  # a resumed agent counts on from its own
         last = self.eval_history[-1] if self.eval_history else {}
         self.wall_offset = float(last.get("wall_s") or 0.0)
         self.started = time.perf_counter()
@@ -285,8 +304,13 @@ class Trainer:
             if cfg.rollouts.train_every
             else None
         )
+        wandb = (
+            WandbSettings(cfg.wandb_project, cfg.wandb_mode, self.config_dict)
+            if cfg.wandb
+            else None
+        )
         self.log = RunLog(
-            run_dir, cfg.steps, TRAIN_FIELDS, bool(cfg.tensorboard), cfg.task, self.env_steps
+            run_dir, cfg.steps, TRAIN_FIELDS, bool(cfg.tensorboard), cfg.task, self.env_steps, wandb
         )
         self.log.write(f"agent: {self.impl} implementation ({impl_reason})")
         for note in init.notes if init is not None else ():
@@ -347,6 +371,10 @@ class Trainer:
 
     def train_until(self, stop: StopSignals) -> None:
         """Step until the budget is spent or a stop signal arrives."""
+        self.log.write(
+            f"{self.total_steps - self.env_steps} env steps to go (steps={self.total_steps}); "
+            f"the expected wall time follows the first {ESTIMATE_AFTER_UPDATES} updates"
+        )
         if self.env_steps == 0:
             self.evaluate()
         timestep = self.env.reset()
@@ -405,6 +433,10 @@ class Trainer:
             self.close_window()
         if steps % self.eval_interval == 0 and steps < total:
             self.evaluate()
+        if self.video_interval and steps % self.video_interval == 0:
+            began = time.perf_counter()
+            self.record_video()
+            self.window_eval_s += time.perf_counter() - began  # not training time either
         if self.save_interval and steps % self.save_interval == 0 and steps < total:
             self.close_window()  # never save weights that produced a NaN
             self.save(final=False)
@@ -460,7 +492,21 @@ class Trainer:
             "episodes"
         )
 
+    def record_video(self) -> None:
+        """One evaluation episode of the current policy (eval.deterministic), filmed into
+        videos/step_N.mp4; on its own environment, and neither logged nor counted."""
+        deterministic = bool(self.cfg.eval.deterministic)
+        path = self.run_dir / "videos" / f"step_{self.env_steps}.mp4"
+        with Mp4Writer(path, *VIDEO_SIZE, video_fps(self.video_env)) as video:
+            run_episode(
+                FilmedEnv(self.video_env, video, *VIDEO_SIZE),
+                self.flatten,
+                lambda o: self.agent.act(o, deterministic=deterministic),
+            )
+        self.log.write(f"video at step {self.env_steps}: {path} ({video.frames} frames)")
+
     def evaluate(self) -> None:
+        began = time.perf_counter()
         episodes = self.evaluation_episodes(self.cfg.eval.episodes)
         returns = [episode.return_ for episode in episodes]
         row = {
@@ -476,12 +522,15 @@ class Trainer:
         }
         self.eval_history.append(row)
         self.log.evaluation(row)
+        self.eval_seconds.append(time.perf_counter() - began)
+        self.window_eval_s += self.eval_seconds[-1]
 
     def _open_window(self) -> None:
         self.pending.clear()
         self.recent_returns.clear()
         self.window_first_update = self.agent.updates
         self.window_steps = 0
+        self.window_eval_s = 0.0  # evaluations and videos inside the window: not training time
         self.window_start = time.perf_counter()
 
     def close_window(self) -> None:
@@ -509,7 +558,38 @@ class Trainer:
         row["return"] = float(np.mean(self.recent_returns)) if self.recent_returns else None
         row["steps_per_s"] = self.window_steps / max(time.perf_counter() - self.window_start, 1e-9)
         self.log.train(row)
+        self._maybe_estimate()
         self._open_window()
+
+    def _maybe_estimate(self) -> None:
+        """Once, after ESTIMATE_AFTER_UPDATES updates: the expected wall time left, from the
+        closing window (every one of its steps updated) and the evaluations' own times."""
+        updating = len(self.pending) == self.window_steps * self.updates_per_step
+        done = self.agent.updates - self.updates_at_start
+        steps_left = self.total_steps - self.env_steps
+        if self.estimated or not updating or done < ESTIMATE_AFTER_UPDATES or not steps_left:
+            return
+        self.estimated = True
+        seconds = time.perf_counter() - self.window_start - self.window_eval_s
+        rate = self.window_steps / max(seconds, 1e-9)
+        left = steps_left / rate
+        basis = f"{rate:.0f} env steps/s over steps {self.env_steps - self.window_steps}"
+        basis += f"-{self.env_steps}"
+        if self.eval_seconds:
+            interval = self.eval_interval
+            following = (self.env_steps // interval + 1) * interval  # the next scheduled one
+            evaluations = len(range(following, self.total_steps, interval)) + 1  # + the final
+            evaluations += self.final_episodes / max(self.cfg.eval.episodes, 1)
+            each = float(np.mean(self.eval_seconds))
+            left += evaluations * each
+            word = "evaluation" if evaluations == 1 else "evaluations"
+            basis += f", {evaluations:.3g} {word} of about {each:.1f} s"
+        if self.video_interval:
+            basis += "; videos not counted"
+        self.log.write(
+            f"expected wall time: about {_duration(left)} more for the {steps_left} steps left "
+            f"(measured: {basis})"
+        )
 
     def restore_replay(self, checkpoint: Checkpoint) -> None:
         """Refill the buffer from the replay file beside the checkpoint's run, if it matches;
@@ -568,9 +648,19 @@ class Trainer:
         if self.version is not None:
             self.registry.release(self.name, self.version)
         self.log.close()
+        if self.video_env is not None and hasattr(self.video_env, "close"):
+            self.video_env.close()
         for recorder in (self.eval_recorder, self.train_recorder):
             if recorder is not None:
                 recorder.close()
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
 
 
 def replay_identity(name: str, task: str, seed: int, env_steps: int) -> dict[str, str]:
@@ -586,23 +676,45 @@ write_json = _write_json  # atomic JSON write; evaluate's run.json uses it too
 
 
 def check_compatible(checkpoint: Checkpoint, specs: dict, task: str) -> None:
-    """Refuse a checkpoint whose observation or action spec differs from the task's."""
+    """Refuse a checkpoint whose observation or action spec differs from the task's: by family
+    (the skill's, the task's and the tasks it fits) when the families differ, else by spec."""
     require_training_metadata(checkpoint)
     meta = checkpoint.metadata
     theirs_act, ours_act = meta["action_spec"], specs["action_spec"]
+    theirs_obs = [(o["name"], tuple(o["shape"])) for o in meta["observation_spec"]]
+    ours_obs = [(o["name"], tuple(o["shape"])) for o in specs["observation_spec"]]
+    if list(theirs_act["shape"]) == list(ours_act["shape"]) and theirs_obs == ours_obs:
+        return
+    skill_family, task_family = _skill_family(meta), task_info(task).family
+    if skill_family is not None and skill_family != task_family:
+        from skilltransfer.commands.tasks import family_tasks
+
+        fits = ", ".join(family_tasks(skill_family)) or "none in this catalog"
+        raise UserError(
+            f"{checkpoint.ref} is a {skill_family} skill (trained on {meta.get('task')}) and "
+            f"{task} is a {task_family} task: their observations and actions differ; valid "
+            f"target tasks: {fits}"
+        )
     if list(theirs_act["shape"]) != list(ours_act["shape"]):
         raise UserError(
             f"action spec {tuple(theirs_act['shape'])} of {checkpoint.ref} does not match "
             f"{tuple(ours_act['shape'])} of {task}"
         )
-    theirs_obs = [(o["name"], tuple(o["shape"])) for o in meta["observation_spec"]]
-    ours_obs = [(o["name"], tuple(o["shape"])) for o in specs["observation_spec"]]
-    if theirs_obs != ours_obs:
 
-        def show(spec):
-            return "[" + ", ".join(f"{n}{s}" for n, s in spec) + "]"
+    def show(spec):
+        return "[" + ", ".join(f"{n}{s}" for n, s in spec) + "]"
 
-        raise UserError(
-            f"observation spec {show(theirs_obs)} of {checkpoint.ref} does not match "
-            f"{show(ours_obs)} of {task}"
-        )
+    raise UserError(
+        f"observation spec {show(theirs_obs)} of {checkpoint.ref} does not match "
+        f"{show(ours_obs)} of {task}"
+    )
+
+
+def _skill_family(meta: dict) -> str | None:
+    """The family a checkpoint was trained in: recorded, else its task's (None if unknown)."""
+    if isinstance(meta.get("family"), str):
+        return meta["family"]
+    try:
+        return task_info(str(meta.get("task"))).family
+    except UserError:  # a task this catalog no longer has
+        return None
