@@ -43,6 +43,12 @@ def _multigoal(paying_goals):
     return lambda seed: MultiGoal(paying_goals=paying_goals, seed=seed)
 
 
+def _lines(axes):
+    from tasks.multigoal import LineTask
+
+    return lambda seed: LineTask(axes, seed=seed)
+
+
 def _custom(build: Callable[..., dm_env.Environment], *args: str):
     """Build a custom task: `build(*args, seed)`."""
     return lambda seed: build(*args, seed)
@@ -166,6 +172,37 @@ def _catalog() -> dict[str, TaskInfo]:
             "multigoal",
             "multigoal where only the (5, 0) goal pays",
             _multigoal(ALL_GOALS[:1]),
+        ),
+        # The composition pairs (docs/compose.md): OR of two goals, AND of two lines.
+        "multigoal_up": TaskInfo(
+            "multigoal_up",
+            "multigoal",
+            "multigoal where only the (0, 5) goal pays",
+            _multigoal(ALL_GOALS[2:3]),
+        ),
+        "multigoal_right_up": TaskInfo(
+            "multigoal_right_up",
+            "multigoal",
+            "multigoal where (5, 0) and (0, 5) pay",
+            _multigoal((ALL_GOALS[0], ALL_GOALS[2])),
+        ),
+        "multigoal_x5": TaskInfo(
+            "multigoal_x5",
+            "multigoal",
+            "2-D point paid for nearing the line x = 5; no goal",
+            _lines((0,)),
+        ),
+        "multigoal_y5": TaskInfo(
+            "multigoal_y5",
+            "multigoal",
+            "2-D point paid for nearing the line y = 5; no goal",
+            _lines((1,)),
+        ),
+        "multigoal_corner": TaskInfo(
+            "multigoal_corner",
+            "multigoal",
+            "mean of multigoal_x5 and _y5: best at (5, 5)",
+            _lines((0, 1)),
         ),
     }
     for domain, task in suite.ALL_TASKS:

@@ -10,6 +10,14 @@ maximum-entropy policy is multimodal.
 `MultiGoal(goals=((5, 0),))` pays and ends only at (5, 0): the transfer target
 `multigoal_single`. The distance cost still uses all four goals, so that the two tasks differ
 only in which goals pay, not in the cost landscape around the start.
+
+The composition tasks (docs/compose.md) are variants of one of these two kinds:
+
+* OR: `multigoal_single` and `multigoal_up` pay one goal each, `multigoal_right_up` pays both,
+  so "reach either" is the soft maximum of the two single-goal skills (van Niekerk et al. 2019).
+* AND: `LineTask` replaces the distance cost by the distance to the line x = 5
+  (`multigoal_x5`) or y = 5 (`multigoal_y5`), with no goal and no termination; their mean is
+  `multigoal_corner`, whose optimum is the corner (5, 5) where both good regions overlap.
 """
 
 from __future__ import annotations
@@ -99,6 +107,36 @@ class MultiGoal(dm_env.Environment):
 
     def _observation(self) -> dict[str, np.ndarray]:
         return {"position": self._position.copy()}
+
+
+class LineTask(MultiGoal):
+    """The point mass paid for its distance to lines instead of goals; no goal, no end.
+
+        r = -30 ||a||^2 - mean_l (s'_{axis_l} - 5)^2,  30 steps,
+
+    over the lines `axes` (0: x = 5, 1: y = 5). One line is one half of the AND pair; both
+    lines are the mean of the pair's rewards, the task the AND of the two skills should solve.
+    A line's good region is within `goal_radius` of it (`in_region`).
+    """
+
+    target = 5.0
+
+    def __init__(
+        self, axes: Sequence[int], init_sigma: float = 0.1, seed: int | None = None
+    ) -> None:
+        super().__init__(paying_goals=(), init_sigma=init_sigma, seed=seed)
+        self.axes = tuple(axes)
+
+    def cost(self, action: np.ndarray, position: np.ndarray) -> float:
+        line = np.mean([(position[axis] - self.target) ** 2 for axis in self.axes])
+        return float(self.action_cost * np.sum(action**2) + self.distance_cost * line)
+
+    def goal_index(self, position: np.ndarray) -> int | None:
+        return None  # nothing pays a bonus or ends the episode
+
+    def in_region(self, position: np.ndarray) -> bool:
+        """Within `goal_radius` of every one of this task's lines."""
+        return all(abs(position[axis] - self.target) < self.goal_radius for axis in self.axes)
 
 
 def plot_trajectories(
