@@ -1,8 +1,9 @@
 """The `skilltransfer` command: one entry point that dispatches to a subcommand.
 
 Training commands (pretrain, finetune, evaluate, compare-transfer) are Hydra apps: everything
-after the subcommand except `--from REF` is a Hydra override. Inspection commands (tasks,
-checkpoints, rollouts) use argparse. A `UserError` anywhere prints one line and exits 2.
+after the subcommand except `--from REF` is a Hydra override. `compose` takes part references
+and key=value words of its own; inspection commands (tasks, checkpoints, rollouts) use
+argparse. A `UserError` anywhere prints one line and exits 2.
 """
 
 from __future__ import annotations
@@ -22,6 +23,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "compare-transfer": (
         "skilltransfer.workflows.compare",
         "transferred vs from-scratch seeds, with a report",
+    ),
+    "compose": (
+        "skilltransfer.workflows.compose",
+        "AND / OR of stored skills' soft Qs, a new skill without training",
     ),
     "tasks": ("skilltransfer.commands.tasks", "list the task catalog"),
     "checkpoints": ("skilltransfer.commands.checkpoints", "list, show, verify, remove checkpoints"),

@@ -3,7 +3,8 @@
 The Policy is the checkpoint's sampling network behind the agent interface, with the
 observation layout the checkpoint recorded, so it acts on the dm_env dict observations of
 `make_env(policy.task)`, on their flat vector, and on `make_gym_env`'s observations alike.
-Actions are in [-1, 1]^d, the action space of both environments.
+Actions are in [-1, 1]^d, the action space of both environments. A composite checkpoint
+(`skilltransfer compose`) loads the same way; its agent is a `ComposedAgent` of its parts.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from skilltransfer.envs import ObservationFlattener
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry
 from skilltransfer.workflows.checks import load_agent_state, require_training_metadata
+from skilltransfer.workflows.compose import is_composite, load_composite
 
 # What acting needs; the optimiser state stays on disk.
 NETWORKS = ("q", "q_target", "sampler")
@@ -115,6 +117,8 @@ def load_policy(
     store = registry if isinstance(registry, Registry) else Registry(registry)
     tensors, checkpoint = store.load(os.fspath(ref))
     require_training_metadata(checkpoint)  # a config, specs and counts of the right types
+    if is_composite(checkpoint):  # `skilltransfer compose`: its parts act together
+        return Policy(load_composite(checkpoint, tensors, seed=seed, device=device), checkpoint)
     meta = checkpoint.metadata
     try:
         config = SQLConfig.from_dict(meta["config"]["agent"])

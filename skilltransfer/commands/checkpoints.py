@@ -4,7 +4,8 @@
     skilltransfer checkpoints show REF [--json]
     skilltransfer checkpoints rm NAME@vN [--force] | rm NAME --all [--force]
     skilltransfer checkpoints reindex
-    skilltransfer checkpoints lineage REF [--json]   parents, then children
+    skilltransfer checkpoints lineage REF [--json]   parents (every part of a composite), then
+                                                     children
     skilltransfer checkpoints verify [REF]
 
 REF is NAME (its latest version), NAME@vN, NAME@latest or a checkpoint folder's path. Every
@@ -23,7 +24,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from skilltransfer.errors import UserError
-from skilltransfer.registry import Checkpoint, Registry
+from skilltransfer.registry import Checkpoint, Registry, parents_of
 
 # The columns of `list`, and the metadata keys of its --json entries.
 SUMMARY_KEYS = ("name", "version", "ref", "task", "parent", "env_steps", "created", "path")
@@ -115,7 +116,7 @@ def _list(registry: Registry, args: argparse.Namespace) -> int:
             c.name,
             f"v{c.version}",
             _text(c.metadata.get("task")),
-            _text(c.metadata.get("parent")),
+            ", ".join(parents_of(c.metadata)) or "-",
             _text(c.metadata.get("env_steps")),
             _return_text(last_eval_return(c)),
             _when(c.metadata.get("created")),
@@ -171,7 +172,7 @@ def _rm(registry: Registry, args: argparse.Namespace) -> int:
         print(f"{removed.name} has {', '.join(versions)} left")
     else:
         print(f"no versions of {removed.name} left")
-    children = [c.ref for c in remaining if c.metadata.get("parent") == removed.ref]
+    children = [c.ref for c in remaining if removed.ref in parents_of(c.metadata)]
     if children:
         one = len(children) == 1
         print(
@@ -191,40 +192,57 @@ def _reindex(registry: Registry, args: argparse.Namespace) -> int:
 
 
 def _lineage(registry: Registry, args: argparse.Namespace) -> int:
-    chain = registry.lineage(args.ref)
-    # The last one's parent is set only where the chain was cut short: by a removed parent or,
-    # in hand-edited metadata, by a cycle.
-    missing = chain[-1].metadata.get("parent")
-    cut = "missing: not in the registry at " + str(registry.root)
-    if missing:
-        try:
-            registry.resolve(str(missing))
-            cut = "cycle: already listed above"
-        except UserError:
-            pass
+    root = registry.resolve(args.ref)
+    rows = _ancestors(registry, root, depth=1, path=(root.ref,))
     children = _children_by_parent(registry)
     if args.json:
         entries: list[dict[str, Any]] = [
-            {**_summary(c), "children": [k.ref for k in children.get(c.ref, [])]} for c in chain
+            {**_summary(root), "children": [k.ref for k in children.get(root.ref, [])]}
         ]
-        if missing:
-            entries.append({"ref": missing, "problem": cut})
+        for _, found, problem in rows:
+            if isinstance(found, Checkpoint):
+                kids = [k.ref for k in children.get(found.ref, [])]
+                entries.append({**_summary(found), "children": kids})
+            else:
+                entries.append({"ref": found, "problem": problem})
         print(json.dumps(entries, indent=2))
         return 0
-    print(f"{chain[0].ref} and the checkpoints it comes from (each line's parent below it):")
-    for depth, checkpoint in enumerate(chain):
-        print(f"{_branch(depth)}{checkpoint.ref}  ({_lineage_detail(checkpoint)})")
-    if missing:
-        print(f"{_branch(len(chain))}{missing}  ({cut})")
-    below = _descendants(chain[0], children, seen={chain[0].ref})
+    print(f"{root.ref} and the checkpoints it comes from (each line's parents below it):")
+    print(f"{root.ref}  ({_lineage_detail(root)})")
+    for depth, found, problem in rows:
+        if isinstance(found, Checkpoint):
+            print(f"{_branch(depth)}{found.ref}  ({_lineage_detail(found)})")
+        else:
+            print(f"{_branch(depth)}{found}  ({problem})")
+    below = _descendants(root, children, seen={root.ref})
     if below:
-        print(f"\ntrained from {chain[0].ref} (its children, indented under their parent):")
-        print(chain[0].ref)
+        print(f"\ntrained from {root.ref} (its children, indented under their parent):")
+        print(root.ref)
         for depth, checkpoint in below:
             print(f"{_branch(depth)}{checkpoint.ref}  ({_lineage_detail(checkpoint)})")
     else:
-        print(f"\nno checkpoint in the registry was trained from {chain[0].ref}")
+        print(f"\nno checkpoint in the registry was trained from {root.ref}")
     return 0
+
+
+def _ancestors(
+    registry: Registry, checkpoint: Checkpoint, depth: int, path: tuple[str, ...]
+) -> list[tuple[int, Checkpoint | str, str]]:
+    """Parents, grandparents, ... depth first (a composite has one parent per part): rows of
+    (depth, checkpoint, "") or, where the line stops, (depth, reference, why)."""
+    rows: list[tuple[int, Checkpoint | str, str]] = []
+    for parent in parents_of(checkpoint.metadata):
+        try:
+            found = registry.resolve(parent)
+        except UserError:
+            rows.append((depth, parent, f"missing: not in the registry at {registry.root}"))
+            continue
+        if found.ref in path:  # hand-edited metadata can make a cycle
+            rows.append((depth, parent, "cycle: already listed above"))
+            continue
+        rows.append((depth, found, ""))
+        rows += _ancestors(registry, found, depth + 1, (*path, found.ref))
+    return rows
 
 
 def _lineage_detail(checkpoint: Checkpoint) -> str:
@@ -239,9 +257,8 @@ def _children_by_parent(registry: Registry) -> dict[str, list[Checkpoint]]:
     """Every registry checkpoint under the reference its metadata names as parent."""
     children: dict[str, list[Checkpoint]] = {}
     for checkpoint in registry.list():
-        parent = checkpoint.metadata.get("parent")
-        if parent:
-            children.setdefault(str(parent), []).append(checkpoint)
+        for parent in parents_of(checkpoint.metadata):
+            children.setdefault(parent, []).append(checkpoint)
     return children
 
 

@@ -27,6 +27,7 @@ from skilltransfer.registry.references import (
     REF_SYNTAX,
     Checkpoint,
     check_name,
+    parents_of,
     registry_root,
 )
 from skilltransfer.registry.store import Registry
@@ -42,5 +43,6 @@ __all__ = [
     "Checkpoint",
     "Registry",
     "check_name",
+    "parents_of",
     "registry_root",
 ]

@@ -54,6 +54,18 @@ class Checkpoint:
         return self.ref
 
 
+def parents_of(metadata: dict[str, Any]) -> list[str]:
+    """The references a checkpoint descends from: `parents` where it lists several (a
+    composite of `skilltransfer compose`), else its one `parent`, else none.
+
+    `parent` stays the first of `parents`, so readers that know one parent still see one."""
+    parents = metadata.get("parents")
+    if isinstance(parents, list) and parents and all(isinstance(p, str) for p in parents):
+        return list(parents)
+    parent = metadata.get("parent")
+    return [str(parent)] if parent else []
+
+
 def parse_ref(ref: str) -> tuple[str, int | None] | Path:
     """NAME / NAME@vN / NAME@latest -> (name, version or None for latest); a path -> Path."""
     if not isinstance(ref, str) or not ref.strip():

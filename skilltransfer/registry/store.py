@@ -58,6 +58,7 @@ from skilltransfer.registry.references import (
     NAME_RE,
     Checkpoint,
     check_name,
+    parents_of,
     parse_ref,
     registry_root,
 )
@@ -182,9 +183,9 @@ class Registry:
         return doomed
 
     def children(self, checkpoint: Checkpoint) -> builtins.list[Checkpoint]:
-        """The checkpoints that name `checkpoint` as their parent."""
+        """The checkpoints that name `checkpoint` as their parent (or one of their parents)."""
         names = {checkpoint.ref, str(checkpoint.path)}
-        return [c for c in self.list() if c.metadata.get("parent") in names]
+        return [c for c in self.list() if names & set(parents_of(c.metadata))]
 
     def _refuse_children(self, doomed: builtins.list[Checkpoint]) -> None:
         refs = {c.ref for c in doomed}
@@ -273,7 +274,8 @@ class Registry:
         return [f for n, v, f in checkpoint_folders(self.root) if (n, v) not in known]
 
     def lineage(self, ref: str) -> builtins.list[Checkpoint]:
-        """The checkpoint, its parent, grandparent, ...: follows metadata["parent"] references.
+        """The checkpoint, its parent, grandparent, ...: follows metadata["parent"] references
+        (a composite's first part; `checkpoints lineage` shows every part).
 
         The chain stops early at a parent that no longer resolves (removed) or at a cycle; the
         last element's `metadata["parent"]` then still names what is missing.

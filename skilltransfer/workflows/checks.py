@@ -45,7 +45,10 @@ def require_training_metadata(checkpoint: Checkpoint, *, resume: bool = False) -
     config = meta.get("config")
     hidden = config.get("agent", {}).get("hidden") if isinstance(config, dict) else None
     problems = []
-    if not isinstance(hidden, list) or not all(_is_int(h) and h > 0 for h in hidden):
+    composite = isinstance(meta.get("composite"), dict)  # its parts' configs: compose checks
+    if not composite and (
+        not isinstance(hidden, list) or not all(_is_int(h) and h > 0 for h in hidden)
+    ):
         problems.append("config.agent.hidden")
     action = meta.get("action_spec")
     if not isinstance(action, dict) or not isinstance(action.get("shape"), list):

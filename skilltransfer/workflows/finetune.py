@@ -18,6 +18,7 @@ from skilltransfer.envs import ObservationFlattener, make_env
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry
 from skilltransfer.workflows.checks import check_run_folder
+from skilltransfer.workflows.compose import refuse_composite
 from skilltransfer.workflows.train import (
     Initialisation,
     check_compatible,
@@ -57,6 +58,7 @@ def prepare(ref: str, cfg: DictConfig, overrides: list[str]) -> Initialisation:
         )
     registry = Registry(cfg.get("registry"))
     tensors, source = registry.load(ref)
+    refuse_composite(source, "finetune")
     env = make_env(cfg.task, seed=cfg.seed)
     check_compatible(
         source, spec_metadata(env, ObservationFlattener(env.observation_spec())), cfg.task

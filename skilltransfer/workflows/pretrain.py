@@ -23,6 +23,7 @@ from skilltransfer.workflows.checks import (
     check_run_folder,
     require_training_metadata,
 )
+from skilltransfer.workflows.compose import refuse_composite
 from skilltransfer.workflows.train import Initialisation, split_from, train
 
 ALL_PARTS = ("q", "q_target", "sampler", "q_optim", "sampler_optim")
@@ -62,6 +63,7 @@ def resume(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, Initialis
     """The checkpoint's own config (with the runtime keys given) and its state to continue."""
     registry = Registry(cfg.registry)
     tensors, checkpoint = registry.load(cfg.resume)
+    refuse_composite(checkpoint, "resume")
     require_training_metadata(checkpoint, resume=True)
     current = OmegaConf.to_container(cfg, resolve=True)
     assert isinstance(current, dict)
