@@ -11,10 +11,11 @@ _LAZY = {
     "Policy": "skilltransfer.policy",
     "pretrain": "skilltransfer.api",
     "finetune": "skilltransfer.api",
+    "compose": "skilltransfer.api",
     "make_gym_env": "skilltransfer.gym_env",
 }
 
-__all__ = ["Policy", "finetune", "load_policy", "make_env", "make_gym_env", "pretrain"]
+__all__ = ["Policy", "compose", "finetune", "load_policy", "make_env", "make_gym_env", "pretrain"]
 __all__ += ["__version__"]
 
 

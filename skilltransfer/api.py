@@ -1,4 +1,5 @@
-"""Training from Python: `skilltransfer.pretrain(...)` and `skilltransfer.finetune(...)`.
+"""Training from Python: `skilltransfer.pretrain(...)` and `skilltransfer.finetune(...)`, and
+`skilltransfer.compose(...)`, a new skill from stored ones without training.
 
 Both build the same `key=value` overrides the CLI takes and run the CLI's own code path
 (`workflows.pretrain.run`, `workflows.finetune.run`), so a script and a shell command with the
@@ -11,7 +12,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from skilltransfer.registry import Checkpoint
@@ -68,6 +69,32 @@ def finetune(
     from skilltransfer.workflows import finetune as workflow
 
     return workflow.run(os.fspath(source), overrides)
+
+
+def compose(
+    parts: Sequence[str | os.PathLike[str]],
+    mode: str,
+    name: str,
+    *,
+    weights: Sequence[float] | None = None,
+    particles: int | None = None,
+    task: str | None = None,
+    registry: str | os.PathLike[str] | None = None,
+) -> Checkpoint:
+    """The AND / OR of stored skills as a new checkpoint, as `skilltransfer compose` (no
+    training; docs/compose.md). `weights`: one per part, > 0, summing to 1 (default equal);
+    `particles`: candidates per part for each action (default 16)."""
+    from skilltransfer.workflows import compose as workflow
+
+    return workflow.run(
+        [os.fspath(p) for p in parts],
+        mode=mode,
+        name=name,
+        weights=weights,
+        particles=workflow.DEFAULT_PARTICLES if particles is None else particles,
+        task=task,
+        registry=registry,
+    )
 
 
 def _overrides(

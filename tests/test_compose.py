@@ -237,6 +237,18 @@ def test_compose_round_trip_list_lineage_verify_load_act(parts, capsys, tmp_path
     assert summary["task"] == "multigoal_right_up" and len(summary["goal_counts"]) == 2
 
 
+def test_the_python_api_composes_as_the_command_does(parts):
+    import skilltransfer
+
+    checkpoint = skilltransfer.compose(
+        ["right", "up"], "and", "api-both", weights=[0.25, 0.75], registry=parts
+    )
+    assert checkpoint.metadata["composite"]["weights"] == [0.25, 0.75]
+    assert checkpoint.metadata["task"] == "multigoal_single"  # the first part's
+    action = skilltransfer.load_policy(checkpoint.ref, parts).act(np.zeros(2))
+    assert action.shape == (2,)
+
+
 def test_a_tampered_composite_fails_verification(parts, capsys):
     reg = f"registry={parts}"
     assert run_cli(capsys, "compose", "right", "up", "mode=and", "name=tamper", reg)[0] == 0
