@@ -145,25 +145,36 @@ def plot_trajectories(
     title: str = "",
     paying_goals: Sequence[tuple[float, float]] = ALL_GOALS,
     goal_counts: Sequence[int] | None = None,
+    lines: Sequence[int] | None = None,
 ) -> None:
     """The paper's figure: trajectories (each (T, 2)) over the contours of the cost.
 
     Contours show min_g ||s - g||^2, the position part of the cost; goals are marked with
     their reach radius (dashed where they pay, dotted where they do not) and, given
     `goal_counts` (one per paying goal, in order), the number of episodes that ended there.
-    A legend and a caption under the axes say what each mark is.
+    With `lines` (a `LineTask`'s axes) the contours are that task's distance cost instead and
+    each line's good region is shaded. A legend and a caption under the axes say what each
+    mark is.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.artist import Artist
     from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     grid = np.linspace(-7, 7, 201)
     xx, yy = np.meshgrid(grid, grid)
     points = np.stack([xx, yy], axis=-1)[..., None, :]
     cost = np.min(np.sum((points - np.asarray(ALL_GOALS)) ** 2, axis=-1), axis=-1)
+    if lines:
+        target, radius = LineTask.target, LineTask.goal_radius
+        cost = np.mean([(points[..., 0, axis] - target) ** 2 for axis in lines], axis=0)
     fig, ax = plt.subplots(figsize=(5.6, 5.6), dpi=120)
+    for axis in lines or ():
+        span = (target - radius, target + radius)
+        (ax.axvspan if axis == 0 else ax.axhspan)(*span, color="tab:blue", alpha=0.12)
     contours = ax.contour(xx, yy, cost, levels=12, cmap="viridis", linewidths=0.8)
     ax.clabel(contours, inline=True, fontsize=6, fmt="%.0f")
     for path in paths:
@@ -171,7 +182,7 @@ def plot_trajectories(
         ax.plot(path[:, 0], path[:, 1], color="tab:red", linewidth=0.8, alpha=0.7)
     paying = [tuple(map(float, g)) for g in paying_goals]
     counts = dict(zip(paying, goal_counts)) if goal_counts is not None else {}
-    for goal in ALL_GOALS:
+    for goal in ALL_GOALS if not lines else ():  # a line task has no goals
         pays = tuple(goal) in paying
         style = "--" if pays else ":"
         ax.add_patch(plt.Circle(goal, 1.0, fill=False, color="black", linestyle=style))
@@ -193,13 +204,15 @@ def plot_trajectories(
     ax.plot(0, 0, "k+", markersize=10)
     ax.set(xlim=(-7, 7), ylim=(-7, 7), aspect="equal", xlabel="x", ylabel="y")
     ax.set_title(title, fontsize=9)
-    handles = [
+    handles: list[Artist] = [
         Line2D([], [], color="tab:red", linewidth=1, label="one episode's path"),
         Line2D([], [], color="black", linestyle="--", label="paying goal (radius 1)"),
         Line2D([], [], color="black", marker="+", linestyle="", markersize=8, label="start"),
         Line2D([], [], color=plt.get_cmap("viridis")(0.5), label="distance cost contours"),
     ]
-    if len(paying) < len(ALL_GOALS):
+    if lines:
+        handles[1] = Patch(color="tab:blue", alpha=0.12, label="good region (within 1)")
+    elif len(paying) < len(ALL_GOALS):
         handles.insert(
             2, Line2D([], [], color="black", linestyle=":", label="goal that pays nothing")
         )
@@ -209,6 +222,12 @@ def plot_trajectories(
         "Label at each goal: episodes that ended there (an episode ends on entering a paying\n"
         "goal; the others run out of time). Contours: min over the four goals of ||s - g||^2."
     )
+    if lines:
+        names = " and ".join("x = 5" if axis == 0 else "y = 5" for axis in lines)
+        caption = (
+            f"Shaded: within 1 of {names} (the good region). No goal pays or ends an episode.\n"
+            "Contours: the task's distance cost, the mean squared distance to its lines."
+        )
     ax.text(0.5, -0.24, caption, transform=ax.transAxes, ha="center", va="top", fontsize=7)
     fig.savefig(out_path, bbox_inches="tight")
     plt.close(fig)

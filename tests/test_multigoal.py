@@ -60,3 +60,34 @@ def test_single_goal_variant_pays_only_at_5_0():
     assert not ts.last()
     assert ts.reward == pytest.approx(-30 - 0.25)
     np.testing.assert_allclose(env.observation_spec()["position"].shape, (2,))
+
+
+def test_line_tasks_pay_for_their_lines_and_the_corner_is_their_mean():
+    """The AND pair of docs/compose.md: no goal, no end, cost to x = 5 / y = 5 / both."""
+    action, start = np.array([0.5, -0.5]), np.array([3.0, 1.0])
+    rewards = {}
+    for task in ("multigoal_x5", "multigoal_y5", "multigoal_corner"):
+        env = make_env(task, seed=0)
+        env.reset()
+        env.unwrapped._position = start.copy()
+        ts = env.step(action)  # to (3.5, 0.5)
+        assert not ts.last() and ts.discount == 1.0
+        rewards[task] = ts.reward
+    assert rewards["multigoal_x5"] == pytest.approx(-30 * 0.5 - 1.5**2)
+    assert rewards["multigoal_y5"] == pytest.approx(-30 * 0.5 - 4.5**2)
+    assert rewards["multigoal_corner"] == pytest.approx(
+        (rewards["multigoal_x5"] + rewards["multigoal_y5"]) / 2
+    )
+    corner = make_env("multigoal_corner").unwrapped
+    assert corner.in_region(np.array([5.5, 4.2])) and not corner.in_region(np.array([5.5, 3.9]))
+    env = make_env("multigoal_x5", seed=0)
+    ts, steps = env.reset(), 0
+    while not ts.last():
+        ts, steps = env.step(np.zeros(2)), steps + 1
+    assert steps == 30 and ts.discount == 1.0  # only the time limit ends it
+
+
+def test_or_tasks_pay_their_goals():
+    env = make_env("multigoal_right_up", seed=0)
+    np.testing.assert_array_equal(env.unwrapped.paying_goals, [[5, 0], [0, 5]])
+    np.testing.assert_array_equal(make_env("multigoal_up").unwrapped.paying_goals, [[0, 5]])
