@@ -5,7 +5,8 @@
 Needs the parts right-sS, up-sS, x5-sS, y5-sS of plan.md in the registry; composes
 or-sS / and-sS there (once), runs 100 stochastic episodes of every part and composite from the
 same start states (environment seed S, policy seed S), and writes results.json and, for the
-first seed, one trajectory figure per policy, beside this file.
+first seed, one trajectory figure per policy, beside this file. Where the registry also holds
+rightup-sS / corner-sS (trained on the evaluation task itself), they are measured too.
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ from skilltransfer.workflows import compose
 
 HERE = Path(__file__).parent
 EPISODES = 100
+# Not in plan.md (added after seed 0's first look): a skill trained on the evaluation task
+# itself, 10k steps at the same defaults, evaluated where it exists; what training would get.
+REFERENCES = {"or": "rightup", "and": "corner"}
 # arm -> (parts, mode, evaluation task)
 ARMS = {
     "or": (("right", "up"), "or", "multigoal_right_up"),
@@ -90,6 +94,9 @@ def main() -> None:
         for arm, (names, _, task) in ARMS.items():
             refs = [registry.resolve(f"{n}-s{seed}").ref for n in names]
             refs.append(composite(registry, arm, seed))
+            trained = f"{REFERENCES[arm]}-s{seed}"
+            if any(c.name == trained for c in registry.list()):
+                refs.append(registry.resolve(trained).ref)
             for ref in refs:
                 paths = episode_ends(ref, registry, task, seed, args.deterministic)
                 results.setdefault(arm, {}).setdefault(str(seed), {})[ref] = outcome(
