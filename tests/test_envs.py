@@ -28,6 +28,9 @@ CUSTOM = {
     "swimmer": ["swimmer_swim_any"],
 }
 CUSTOM_TASKS = [name for names in CUSTOM.values() for name in names]
+# the paper's pair, then the composition pairs of docs/compose.md
+MULTIGOAL_TASKS = ["multigoal", "multigoal_single", "multigoal_up", "multigoal_right_up"]
+MULTIGOAL_TASKS += ["multigoal_x5", "multigoal_y5", "multigoal_corner"]
 
 
 def _signature(env: dm_env.Environment) -> tuple:
@@ -46,9 +49,9 @@ def test_catalog_names_every_suite_task_multigoal_and_the_custom_tasks():
     names = set(catalog())
     assert {f"{domain}_{task}" for domain, task in suite.ALL_TASKS} <= names
     assert {"cheetah_run", "point_mass_easy", "ball_in_cup_catch"} <= names
-    assert {"multigoal", "multigoal_single"} <= names
+    assert set(MULTIGOAL_TASKS) <= names
     assert set(CUSTOM_TASKS) <= names
-    assert len(names) == len(suite.ALL_TASKS) + 2 + len(CUSTOM_TASKS)
+    assert len(names) == len(suite.ALL_TASKS) + len(MULTIGOAL_TASKS) + len(CUSTOM_TASKS)
 
 
 def test_custom_families_hold_their_broad_task_and_targets():
