@@ -10,12 +10,13 @@ _LAZY = {
     "Policy": "skilltransfer.policy",
     "pretrain": "skilltransfer.api",
     "finetune": "skilltransfer.api",
+    "compose": "skilltransfer.api",
     "make_gym_env": "skilltransfer.gym_env",
     "make_vec_env": "skilltransfer.gym_env",
 }
 
-__all__ = ["Policy", "finetune", "load_policy", "make_env", "make_gym_env", "make_vec_env"]
-__all__ += ["pretrain"]
+__all__ = ["Policy", "compose", "finetune", "load_policy", "make_env", "make_gym_env"]
+__all__ += ["make_vec_env", "pretrain"]
 __all__ += ["__version__"]
 
 

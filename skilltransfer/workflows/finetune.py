@@ -21,6 +21,7 @@ from skilltransfer.errors import UserError
 from skilltransfer.registry import WEIGHTS_FILE, Checkpoint, Registry
 from skilltransfer.workflows.arguments import split_from
 from skilltransfer.workflows.checks import check_run_folder, require_claimed_sizes
+from skilltransfer.workflows.compose import refuse_composite
 from skilltransfer.workflows.skill_agent import take_skill_agent
 from skilltransfer.workflows.train import (
     Initialisation,
@@ -61,6 +62,7 @@ def prepare(ref: str, cfg: DictConfig, overrides: list[str]) -> Initialisation:
         )
     registry = Registry(cfg.get("registry"))
     tensors, source = registry.load(ref)
+    refuse_composite(source, "finetune")
     env = make_env(cfg.task, seed=cfg.seed)
     check_compatible(
         source, spec_metadata(env, ObservationFlattener(env.observation_spec())), cfg.task

@@ -32,6 +32,7 @@ from skilltransfer.workflows.checks import (
     require_claimed_sizes,
     require_training_metadata,
 )
+from skilltransfer.workflows.compose import refuse_composite
 from skilltransfer.workflows.launch import multirun
 from skilltransfer.workflows.skill_agent import resumed_settings_line
 from skilltransfer.workflows.train import Initialisation, train
@@ -121,6 +122,7 @@ def resume(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, Initialis
     """The checkpoint's own config (with the runtime keys given) and its state to continue."""
     registry = Registry(cfg.registry)
     tensors, checkpoint = registry.load(cfg.resume)
+    refuse_composite(checkpoint, "resume")
     require_training_metadata(checkpoint, resume=True)
     require_claimed_sizes(checkpoint, tensors)
     current = OmegaConf.to_container(cfg, resolve=True)
