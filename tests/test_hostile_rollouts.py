@@ -404,7 +404,14 @@ def test_many_small_chunks_cannot_add_up_to_a_bomb(tmp_path, cheetah_file, outsi
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout)
     assert result["damaged"] and "inflate beyond the limit" in " ".join(result["notes"])
-    assert result["seconds"] < 20 and result["peak_mb"] < 1000
+    baseline = subprocess.run(
+        [sys.executable, "-c", MANY_CHUNKS_CHILD, str(cheetah_file)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    # the budget (20x the file + 8 MiB of JSON) decodes to a few hundred MB of Python objects
+    assert (
+        result["seconds"] < 20 and result["peak_mb"] < json.loads(baseline.stdout)["peak_mb"] + 400
+    )
 
 
 def test_a_folder_of_two_tasks_is_refused_naming_them(tmp_path, outside, capsys):

@@ -37,7 +37,7 @@ MAX_CHUNK_BYTES = 64 << 20
 # Many small chunks can add up where one cannot: a file's chunks together may inflate to at
 # most INFLATION_SLACK + MAX_INFLATION x its size (the writer's zstd JSON inflates ~3x, and its
 # chunks are ~1 MiB), so memory and time stay proportional to the file, not to what it claims.
-MAX_INFLATION = 50
+MAX_INFLATION = 20
 INFLATION_SLACK = 8 << 20
 
 
