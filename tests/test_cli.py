@@ -94,7 +94,7 @@ def test_evaluate_defaults_to_the_checkpoints_task(workdir, capsys):
     assert main(["evaluate", "--from", "one", "task=cheetah_run", "hydra.run.dir=e3"]) == 2
     line = error_line(capsys)
     assert "one@v1 is a multigoal skill" in line and "cheetah_run is a cheetah task" in line
-    assert line.endswith("valid target tasks: multigoal, multigoal_single")
+    assert "valid target tasks: multigoal, multigoal_single, multigoal_up" in line  # the family
 
 
 def test_json_outputs_are_pure_json(pretrained, capfd):

@@ -92,10 +92,10 @@ def test_incompatible_checkpoint_refused_before_training(pretrained, capsys):
     argv = ["finetune", "--from", "base", "task=cheetah_run", "hydra.run.dir=bad"]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
-    assert err.endswith(
+    assert (
         "error: base@v1 is a multigoal skill (trained on multigoal) and cheetah_run is a cheetah "
         "task: their observations and actions differ; valid target tasks: multigoal, "
-        "multigoal_single"
+        "multigoal_single, multigoal_up" in err
     ), err
     assert len(err.splitlines()) == 1
     assert not (pretrained / "bad" / "metrics.csv").exists()
