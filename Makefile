@@ -69,6 +69,7 @@ gpu-check: install
 
 # README's demo numbers from a fresh `make demo` (its output kept in runs/demo/demo.log).
 readme-numbers: install
+	mkdir -p $(dir $(DEMO))  # a fresh clone has no runs/ for the log yet
 	bash -o pipefail -c '$(MAKE) --no-print-directory demo 2>&1 | tee $(DEMO).log'
 	mv $(DEMO).log $(DEMO)/demo.log
 	$(PY) benchmarks/readme_numbers.py

@@ -16,6 +16,7 @@ import json
 import re
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
@@ -64,7 +65,7 @@ def block(demo: Path) -> str:
         f"the multigoal skill ends at a goal in {evaluation['at_goal']} of {episodes} stochastic "
         f"episodes ({' / '.join(str(n) for n in counts.values())} at "
         f"{' / '.join(counts)}). Fine-tuned on `multigoal_single` (only (5, 0) pays) for "
-        f"{metrics['eval_env_steps'][-1]:,} steps at {seeds} seeds per arm, the final returns "
+        f"{int(metrics['eval_env_steps'][-1]):,} steps at {seeds} seeds per arm, the final returns "
         f"(mean +- sample sd) are {', '.join(finals)}; transfer ratio "
         f"{fmt(ratio.get('value'), 2)} [{fmt((ratio.get('ci') or [None])[0], 2)}, "
         f"{fmt((ratio.get('ci') or [None, None])[1], 2)}]"
@@ -77,7 +78,7 @@ def block(demo: Path) -> str:
         + f". With {seeds} seeds the report warns that its intervals are unreliable "
         f"(scratch's final: {fmt(scratch['final']['mean'])}).",
     ]
-    return "\n".join([BEGIN, *lines, END])
+    return "\n".join([BEGIN, *textwrap.wrap(" ".join(lines), 96, break_on_hyphens=False), END])
 
 
 def main() -> int:

@@ -47,8 +47,10 @@ def test_the_block_is_written_from_the_demo_outputs(tmp_path, monkeypatch):
     argv = ["readme_numbers.py", "--demo", str(demo), "--readme", str(readme)]
     monkeypatch.setattr(sys, "argv", argv)
     assert numbers.main() == 0
-    text = readme.read_text()
-    assert "old text" not in text and text.endswith("\n\nrest\n")
+    raw = readme.read_text()
+    assert "old text" not in raw and raw.endswith("\n\nrest\n")
+    assert all(len(line) <= 100 for line in raw.splitlines())
+    text = " ".join(raw.split())  # the block is wrapped
     assert "make demo` in 3 min 12 s" in text and "99 of 100 stochastic episodes" in text
     assert "30 / 20 / 25 / 24" in text and "5,000 steps at 3 seeds" in text
     assert "transferred -50.0 +- 4.0" in text and "frozen -100.0 +- 5.0" in text
