@@ -1,6 +1,6 @@
 """The multigoal composition measurements of plan.md: parts and composites, 100 episodes each.
 
-    PYTHONPATH=. python docs/results/compose/run.py --registry /tmp/compose-reg --seeds 0 1 2
+    PYTHONPATH=. python docs/results/compose/run.py --registry runs/compose-reg --seeds 0 1 2
 
 Needs the parts right-sS, up-sS, x5-sS, y5-sS of plan.md in the registry; composes
 or-sS / and-sS there (once), runs 100 stochastic episodes of every part and composite from the
