@@ -57,6 +57,27 @@ DEFAULT_OUT = REPO / "docs" / "results" / "learning"
 TASKS = ["cheetah_run", "walker_walk", "quadruped_walk"]
 CHECKPOINTS = (20_000, 50_000, 100_000)
 MINUTES = (10, 20, 30, 45)  # wall-clock checkpoints of the per-minute table (--minutes)
+# The per-minute tables: summary key -> (clock, held, caption); see at_minute.
+PER_MINUTE = {
+    "minutes": (
+        "wall_s",
+        False,
+        "Return per wall-clock minute: each run's last evaluation at or before M minutes (only"
+        " runs that trained at least M minutes).",
+    ),
+    "held_minutes": (
+        "wall_s",
+        True,
+        "Return held at M wall-clock minutes: the same, but a run that finished its budget"
+        " before M counts with its last evaluation (what its user holds at M).",
+    ),
+    "cpu_minutes": (
+        "cpu_s",
+        False,
+        "Return per CPU minute: as per wall-clock minute, on the run's own CPU time (one"
+        " thread): its wall-clock on a quiet core, whatever else shared the machine.",
+    ),
+}
 # keys that are the same for every run of an invocation: not part of a variant's name
 FIXED_KEYS = [
     "task",
@@ -317,13 +338,17 @@ def at_step(run: dict, step: int) -> float:
     return float(returns[hit[0]]) if hit.size else np.nan
 
 
-def at_minute(run: dict, minutes: float, clock: str = "wall_s") -> float:
+def at_minute(run: dict, minutes: float, clock: str = "wall_s", held: bool = False) -> float:
     """The last evaluation return at or before `minutes` of wall-clock (`clock="cpu_s"`: of
     the run's CPU time, what one thread's wall-clock is on a quiet core); nan where the run
-    trained for less than `minutes`: its final return is not what it would have reached."""
+    trained for less than `minutes`: its final return is not what it would have reached.
+    `held=True` counts such a (finished) run at its last evaluation instead: what its user
+    holds at `minutes`, the reading for runs of one budget that both ended before M."""
     wall, returns = run["eval"].get(clock), run["eval"]["return_mean"]
-    if wall is None or wall.size == 0 or wall[-1] < minutes * 60:
+    if wall is None or wall.size == 0:
         return np.nan
+    if wall[-1] < minutes * 60:
+        return float(returns[-1]) if held else np.nan
     return float(returns[np.nonzero(wall <= minutes * 60)[0][-1]])
 
 
@@ -341,10 +366,10 @@ def summarise(
     task: str, variant: str, runs: list[dict], minutes: tuple[float, ...] = MINUTES
 ) -> dict:
     row: dict = {"task": task, "variant": variant, "seeds": sorted(r["seed"] for r in runs)}
-    for key, clock in (("minutes", "wall_s"), ("cpu_minutes", "cpu_s")):
+    for key, (clock, held, _) in PER_MINUTE.items():
         row[key] = {}
         for m in minutes:
-            values = [v for v in (at_minute(r, m, clock) for r in runs) if np.isfinite(v)]
+            values = [v for v in (at_minute(r, m, clock, held) for r in runs) if np.isfinite(v)]
             if values:
                 sd = float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
                 row[key][f"{m:g}"] = {
@@ -537,19 +562,12 @@ def report(out: Path, minutes: tuple[float, ...] = MINUTES) -> dict:
                 + f" | {num('final_over_best')} | {num('wall_min', 1)} | {num('q_gap_final', 1)}"
                 f" | {num('particle_std_final')} | {num('saturation_final')} |"
             )
-    for key, what in (("minutes", "wall-clock minute"), ("cpu_minutes", "CPU minute")):
+    for key, (_, _, caption) in PER_MINUTE.items():
         if not any(row[key] for row in rows):
             continue  # runs from before eval.csv had cpu_s
         lines += [
             "",
-            f"Return per {what}: each run's last evaluation at or before M minutes (only runs",
-            "that trained at least M minutes; `--minutes` sets M), median; mean +- sample sd (n)."
-            + (
-                " CPU minutes are the run's own CPU time (one thread): its wall-clock on a quiet"
-                " core, whatever else shared the machine."
-                if key == "cpu_minutes"
-                else ""
-            ),
+            caption + " Median; mean +- sample sd (n); `--minutes` sets M.",
             "",
             "| task | variant | " + " | ".join(f"{m:g} min" for m in minutes) + " |",
             "| --- | --- | " + " | ".join("---" for _ in minutes) + " |",

@@ -85,6 +85,12 @@ def test_report_compares_variants_at_the_same_wall_clock_minutes(tmp_path):
     assert fast["8"]["mean"] == pytest.approx(90.0)
     # runs that trained for less than M minutes are left out, not counted at their final
     assert "11" not in fast and "11" not in slow_row
+    # ... except in the table of what a user holds at M: a finished run at its last evaluation
+    held, slow_held = rows["wave fast"]["held_minutes"], rows["wave slow"]["held_minutes"]
+    assert held["11"] == {
+        "n": 2, "mean": 110.0, "sd": pytest.approx(np.std([100, 120], ddof=1)), "median": 110.0
+    }  # fmt: skip
+    assert slow_held["11"]["mean"] == 100.0 and held["2.5"] == fast["2.5"]
     text = (tmp_path / "README.md").read_text()
     assert "| 2.5 min | 8 min | 11 min |" in text
     assert "| cheetah_run | wave slow | 0; 0 +- 0 (n=1) | 100; 100 +- 0 (n=1) | - |" in text
@@ -93,7 +99,11 @@ def test_report_compares_variants_at_the_same_wall_clock_minutes(tmp_path):
     cpu = rows["wave fast"]["cpu_minutes"]
     assert cpu["2.5"]["mean"] == 60.0 and cpu["2.5"]["median"] == 60.0
     assert "2.5" not in rows["wave slow"]["cpu_minutes"]
-    assert "Return per CPU minute" in text
+    assert "Return per CPU minute" in text and "Return held at M wall-clock minutes" in text
+    held_row = (
+        "| cheetah_run | wave slow | 0; 0 +- 0 (n=1) | 100; 100 +- 0 (n=1) | 100; 100 +- 0 (n=1) |"
+    )
+    assert held_row in text
 
 
 def test_sb3_runs_are_their_own_variant_beside_sql(tmp_path):
