@@ -8,8 +8,8 @@ same start states (environment seed S, policy seed S) and records where each epi
 its mean return. Where the registry holds the second amendment's trained arms (scratch on the
 composite task: rightup-sS / corner-sS; fine-tuned from the composite: or-ft-sS / and-ft-sS),
 they are measured too. The seeds given replace their entries in the output (results.json beside
-this file unless --out), so seeds can be measured in separate calls; the first seed given also
-draws one trajectory figure per policy. Then comparisons.json: the plan's four paired tests
+this file unless --out), so seeds can be measured in separate calls; seed 0 also draws one
+trajectory figure per policy. Then comparisons.json: the plan's four paired tests
 over the seeds every arm of a comparison has.
 """
 
@@ -31,6 +31,7 @@ from skilltransfer.workflows import compose
 
 HERE = Path(__file__).parent
 EPISODES = 100
+FIGURE_SEED = 0  # plan.md: one trajectory figure per arm, seed 0
 # arm -> (parts, mode, evaluation task)
 ARMS = {
     "or": (("right", "up"), "or", "multigoal_right_up"),
@@ -168,7 +169,7 @@ def main() -> None:
     registry = Registry(args.registry)
     results: dict = json.loads(out.read_text()) if out.exists() else {}
     for seed in args.seeds:
-        measured = measure(registry, seed, args.deterministic, figures=seed == args.seeds[0])
+        measured = measure(registry, seed, args.deterministic, figures=seed == FIGURE_SEED)
         for arm, per_seed in measured.items():
             results.setdefault(arm, {})[str(seed)] = per_seed
     for arm in results:
