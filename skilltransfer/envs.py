@@ -141,6 +141,24 @@ def _custom_tasks() -> list[TaskInfo]:
             _custom(quadruped.walk_away),
         ),
         TaskInfo(
+            "quadruped_walk_x",
+            "quadruped",
+            "part: walk along world +x, r = upright * (1 + clip(v_x/0.5, -1, 1)) / 2",
+            _custom(quadruped.walk_along, "x"),
+        ),
+        TaskInfo(
+            "quadruped_walk_y",
+            "quadruped",
+            "part: walk along world +y, r = upright * (1 + clip(v_y/0.5, -1, 1)) / 2",
+            _custom(quadruped.walk_along, "y"),
+        ),
+        TaskInfo(
+            "quadruped_walk_xy",
+            "quadruped",
+            "composite: the mean of quadruped_walk_x's and _y's rewards (walk diagonally)",
+            _custom(quadruped.walk_along, "xy"),
+        ),
+        TaskInfo(
             "quadruped_goal_wall",
             "quadruped",
             "target: reach (7, 0) behind a wall, r = upright * (1 + progress on the free path) / 2",

@@ -1,4 +1,5 @@
-"""Quadruped family: run, or walk away, in any direction (broad); reach a goal behind walls.
+"""Quadruped family: run, or walk away, in any direction (broad); reach a goal behind walls;
+walk along a world axis, or two at once (the locomotion pair of skill composition).
 
 The quadruped stands in for the Ant of Haarnoja et al. (2017), section 5.3: pretrain on
 "run in any direction", fine-tune on goals that walls hide from the straight path. Every member
@@ -108,6 +109,18 @@ class Physics(quadruped.Physics):
         return rotation @ self.torso_velocity()
 
 
+def walk_move(speed: float) -> float:
+    """The walking tasks' move term of a speed (m/s) along their direction: 0 at -0.5 (walking
+    back), 1/2 at rest, 1 at 0.5 (the suite's quadruped_walk speed) and beyond; linear between."""
+    return rewards.tolerance(
+        speed,
+        bounds=(WALK_SPEED, float("inf")),
+        margin=2 * WALK_SPEED,
+        value_at_margin=0,
+        sigmoid="linear",
+    )
+
+
 def upright(physics: Physics) -> float:
     """The suite's upright term: (1 + torso_zz) / 2, 1 upright and 0 upside down."""
     return rewards.tolerance(
@@ -184,14 +197,29 @@ class WalkAway(_QuadrupedTask):
             if distance > 1e-6
             else velocity / (np.linalg.norm(velocity) + 1e-12)
         )
-        move = rewards.tolerance(
-            float(velocity @ away),
-            bounds=(WALK_SPEED, float("inf")),
-            margin=2 * WALK_SPEED,
-            value_at_margin=0,
-            sigmoid="linear",
-        )
-        return upright(physics) * move
+        return upright(physics) * walk_move(float(velocity @ away))
+
+
+class WalkAlong(_QuadrupedTask):
+    """Walk along fixed world directions, whatever the start heading: the mean of their move terms.
+
+    r = upright * mean_d walk_move(v_xy . d), d unit vectors of the plane, walk_move WalkAway's
+    move term (1/2 at rest, 1 at 0.5 m/s along d). One direction, +x or +y, is one part of the
+    locomotion composition (docs/results/compose/): a skill that walks along its axis. Both at
+    once pays the mean of the two parts' rewards, the task that their AND composite (the mean of
+    their soft Qs) aims at: walking diagonally at speed u pays sqrt(2) times the move gain of
+    walking along one axis at u (below 0.5 m/s per axis). Episode 20 s, 1000 steps.
+    """
+
+    def __init__(
+        self, directions: tuple[tuple[float, float], ...], random: int | None = None
+    ) -> None:
+        super().__init__(random=random)
+        self.directions = np.array(directions, dtype=float)
+
+    def get_reward(self, physics: Physics) -> float:
+        along = self.directions @ physics.world_velocity()[:2]
+        return upright(physics) * float(np.mean([walk_move(float(v)) for v in along]))
 
 
 class Goal(_QuadrupedTask):
@@ -275,6 +303,16 @@ def run_any(seed: int | None = None) -> control.Environment:
 def walk_away(seed: int | None = None) -> control.Environment:
     """`quadruped_walk_away`, on the run floor too (100 m), seeded with `random=seed`."""
     return _environment(make_model(floor_size=TIME_LIMIT * RUN_SPEED), WalkAway(random=seed))
+
+
+# the axes of the walk_along tasks
+WALK_DIRECTIONS = {"x": ((1.0, 0.0),), "y": ((0.0, 1.0),), "xy": ((1.0, 0.0), (0.0, 1.0))}
+
+
+def walk_along(axes: str, seed: int | None = None) -> control.Environment:
+    """`quadruped_walk_<axes>` for axes in `WALK_DIRECTIONS`, on the run floor (100 m)."""
+    task = WalkAlong(WALK_DIRECTIONS[axes], random=seed)
+    return _environment(make_model(floor_size=TIME_LIMIT * RUN_SPEED), task)
 
 
 def goal(layout: str, seed: int | None = None) -> control.Environment:

@@ -21,6 +21,9 @@ CUSTOM = {
     "quadruped": [
         "quadruped_run_any",
         "quadruped_walk_away",
+        "quadruped_walk_x",
+        "quadruped_walk_y",
+        "quadruped_walk_xy",
         "quadruped_goal_wall",
         "quadruped_goal_hallway",
         "quadruped_goal_umaze",

@@ -161,6 +161,33 @@ def test_quadruped_walk_away_pays_the_speed_away_from_the_start():
     assert _reward(env) == pytest.approx(0.5, abs=1e-6)
 
 
+def test_quadruped_walk_along_pays_world_axes_and_their_mean():
+    """walk_x / walk_y pay (1 + clip(v_axis / 0.5, -1, 1)) / 2 whatever the heading; walk_xy
+    the mean of the two, so a diagonal walk earns sqrt(2) times an axis walk's gain."""
+    x, y, xy = (make_env(f"quadruped_walk_{axes}") for axes in ("x", "y", "xy"))
+    cases = [  # world velocity -> (walk_x, walk_y)
+        ((0.0, 0.0), (0.5, 0.5)),
+        ((0.2, 0.0), (0.7, 0.5)),
+        ((-0.2, 0.0), (0.3, 0.5)),
+        ((0.0, 0.3), (0.5, 0.8)),
+        ((2.0, -2.0), (1.0, 0.0)),
+        ((0.2 / np.sqrt(2), 0.2 / np.sqrt(2)), (0.5 + 0.1 * np.sqrt(2), 0.5 + 0.1 * np.sqrt(2))),
+    ]
+    for yaw in (0.0, 2.0, -2.5):
+        for velocity, (rx, ry) in cases:
+            for env in (x, y, xy):
+                _set_quadruped(env, xy=(1.0, -2.0), yaw=yaw, velocity=velocity)
+            assert _reward(x) == pytest.approx(rx, abs=1e-6), (yaw, velocity)
+            assert _reward(y) == pytest.approx(ry, abs=1e-6), (yaw, velocity)
+            assert _reward(xy) == pytest.approx((rx + ry) / 2, abs=1e-6), (yaw, velocity)
+    _set_quadruped(xy, velocity=(0.2, 0.0))
+    along_x = _reward(xy) - 0.5
+    _set_quadruped(xy, velocity=(0.2 / np.sqrt(2), 0.2 / np.sqrt(2)))
+    assert _reward(xy) - 0.5 == pytest.approx(np.sqrt(2) * along_x, abs=1e-6)
+    _set_quadruped(x, velocity=(0.5, 0.0), upside_down=True)
+    assert _reward(x) == pytest.approx(0.0, abs=1e-9)
+
+
 def test_quadruped_upright_term_scales_the_reward():
     env = make_env("quadruped_run_any")
     _set_quadruped(env, velocity=(5.0, 0.0))
