@@ -89,7 +89,7 @@ _SUITE_FAMILIES: dict[str, str] = {
 
 def _custom_tasks() -> list[TaskInfo]:
     """The tasks of tasks/: each broad task is listed before the targets it serves."""
-    from skilltransfer.tasks import cheetah, quadruped, swimmer, walker
+    from skilltransfer.tasks import cheetah, swimmer, walker
 
     return [
         TaskInfo(
@@ -128,6 +128,21 @@ def _custom_tasks() -> list[TaskInfo]:
             "target: walk backward slowly, r = stand * (1 + 5 band(-v)) / 6, band 1 at 0.75-1.25",
             _custom(walker.slow_backward),
         ),
+        *_quadruped_tasks(),
+        TaskInfo(
+            "swimmer_swim_any",
+            "swimmer",
+            "broad: 6-link swimmer, swim in any direction, r = min(|v|/0.2, 1)",
+            _custom(swimmer.swim_any),
+        ),
+    ]
+
+
+def _quadruped_tasks() -> list[TaskInfo]:
+    """The quadruped family of tasks/quadruped.py: broad tasks, the composition pair, goals."""
+    from skilltransfer.tasks import quadruped
+
+    return [
         TaskInfo(
             "quadruped_run_any",
             "quadruped",
@@ -175,12 +190,6 @@ def _custom_tasks() -> list[TaskInfo]:
             "quadruped",
             "target: out of a U that opens away from (4, 0), around an arm, to the goal",
             _custom(quadruped.goal, "umaze"),
-        ),
-        TaskInfo(
-            "swimmer_swim_any",
-            "swimmer",
-            "broad: 6-link swimmer, swim in any direction, r = min(|v|/0.2, 1)",
-            _custom(swimmer.swim_any),
         ),
     ]
 
