@@ -69,7 +69,7 @@ def run_episodes(
 def outcome(arm: str, task: str, paths: list[np.ndarray], returns: list[float]) -> dict:
     env = make_env(task).unwrapped
     ends = [path[-1] for path in paths]
-    result: dict = {}
+    result: dict
     if arm == "or":
         reached = [env.goal_index(end) for end in ends]
         goals = [str(tuple(g)) for g in env.paying_goals.tolist()]
@@ -128,11 +128,10 @@ def comparisons(results: dict) -> list[dict]:
         seeds, diffs = [], []
         for seed, per_seed in sorted(results.get(arm, {}).items(), key=lambda kv: int(kv[0])):
             first, second = by_name(per_seed, a, seed), by_name(per_seed, b, seed)
-            if (
-                first is None
-                or second is None
-                or not {"mean_return"} <= first.keys() & second.keys()
-            ):
+            # a seed lacks a pair when an arm is not trained yet or was measured before returns were
+            if first is None or second is None:
+                continue
+            if "mean_return" not in first or "mean_return" not in second:
                 continue
             seeds.append(int(seed))
             diffs.append(first["mean_return"] - second["mean_return"])
