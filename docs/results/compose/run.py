@@ -46,14 +46,23 @@ COMPARISONS = [(arm, a, SCRATCH[arm]) for arm in ARMS for a in (arm, FINETUNED[a
 
 
 def run_episodes(
-    ref: str, registry: Registry, task: str, seed: int, deterministic: bool
+    ref: str,
+    registry: Registry,
+    task: str,
+    seed: int,
+    deterministic: bool,
+    episodes: int = EPISODES,
 ) -> tuple[list[np.ndarray], list[float]]:
-    """The (T, 2) path and the undiscounted return of each of EPISODES episodes."""
+    """The (T, 2) `position` path and the undiscounted return of each episode.
+
+    Environment and policy seeded with `seed`, so every policy of a seed starts from the same
+    states (also used by locomotion.py).
+    """
     policy = load_policy(ref, registry, seed=seed)
     env = make_env(task, seed=seed)
     flatten = ObservationFlattener(env.observation_spec())
     paths, returns = [], []
-    for _ in range(EPISODES):
+    for _ in range(episodes):
         timestep = env.reset()
         path, total = [timestep.observation["position"].copy()], 0.0
         while not timestep.last():
