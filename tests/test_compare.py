@@ -157,6 +157,13 @@ def test_the_scratch_arm_runs_alone_before_the_skill_exists(pretrained, capsys):
     assert main([*both, "out=combined", "allow_mixed=true"]) == 0
     metrics = json.loads((pretrained / "combined" / "metrics.json").read_text())
     assert set(metrics["arms"]) == {"scratch", "base@v1"}
+    # the joined report keeps both sweeps' commands, and its own rebuild names both folders
+    reproduce = json.loads((pretrained / "combined" / "reproduce.json").read_text())
+    early_command, late_command, joined = reproduce["commands"]
+    assert "--from" not in early_command and "--from base scratch=false" in late_command
+    assert joined.startswith("skilltransfer compare-transfer --runs ")
+    assert reproduce["rebuild"] == f"skilltransfer compare-transfer --runs {both[2]} {both[3]}"
+    assert len(reproduce["sweeps"]) == 2
 
 
 def test_a_source_given_by_path_is_labelled_by_name_and_digest(pretrained):

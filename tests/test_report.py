@@ -28,6 +28,7 @@ from skilltransfer.report.metrics import (
     time_to_threshold,
     transfer_ratio,
 )
+from skilltransfer.report.plots import arm_label
 from skilltransfer.report.render import dump_json
 from skilltransfer.report.runs import Run, align_curves
 
@@ -530,3 +531,10 @@ def test_reading_notes_name_a_jumpstart_gain_and_a_ratio_over_a_near_zero_baseli
     learning = [make_run(REF, s, 20 + STEPS) for s in range(3)]
     plain = compare({"scratch": scratch, REF: learning}, reps=50, engine="numpy")
     assert reading_notes(plain) == []
+
+
+def test_arms_are_named_for_what_was_done_to_them():
+    """A frozen arm is the skill with no update: never called 'fine-tuned'."""
+    assert arm_label("scratch") == "trained from scratch"
+    assert arm_label("skill@v2") == "fine-tuned from skill@v2"
+    assert arm_label("frozen:skill@v2") == "skill@v2 frozen (no updates)"

@@ -40,6 +40,7 @@ from skilltransfer.report.runs import (
     group_by_arm,
 )
 from skilltransfer.report.sections import report_sections
+from skilltransfer.safefile import write_atomic
 
 
 def build_report(
@@ -96,8 +97,8 @@ def write_report(
         "reproduce": out_dir / "reproduce.json",
         "configs": out_dir / "configs",
     }
-    paths["metrics"].write_text(dump_json(metrics))
-    paths["reproduce"].write_text(dump_json(extra))
+    write_atomic(paths["metrics"], dump_json(metrics).encode())
+    write_atomic(paths["reproduce"], dump_json(extra).encode())
     threshold = metrics.get("threshold", {}).get("value")
     bootstrap = metrics.get("bootstrap", {})
     plot_curves(
@@ -110,9 +111,9 @@ def write_report(
     )
     copies = copy_configs(runs_by_arm, paths["configs"])
     sections = report_sections(task, runs_by_arm, metrics, extra, copies, out_dir)
-    paths["markdown"].write_text(render_markdown(task, sections, image="curves.png"))
+    write_atomic(paths["markdown"], render_markdown(task, sections, image="curves.png").encode())
     image = base64.b64encode(paths["plot"].read_bytes()).decode("ascii")
-    paths["html"].write_text(render_html(task, sections, image_base64=image))
+    write_atomic(paths["html"], render_html(task, sections, image_base64=image).encode())
     return paths
 
 

@@ -8,6 +8,7 @@ pyplot state are involved.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -15,15 +16,21 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import EngFormatter
 
 from skilltransfer.report.bootstrap import iqm_band
-from skilltransfer.report.runs import SCRATCH, Run, align_curves
+from skilltransfer.report.runs import FROZEN_PREFIX, SCRATCH, Run, align_curves
+from skilltransfer.safefile import write_atomic
 
 SCRATCH_COLOR = "#555555"  # the baseline in neutral grey, so the transferred arms stand out
 ARM_COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b"]
 
 
 def arm_label(arm: str) -> str:
-    """An arm in words: 'from scratch', or 'fine-tuned from NAME@vN'."""
-    return "trained from scratch" if arm == SCRATCH else f"fine-tuned from {arm}"
+    """An arm in words: 'trained from scratch', 'NAME@vN frozen (no updates)' or
+    'fine-tuned from NAME@vN'."""
+    if arm == SCRATCH:
+        return "trained from scratch"
+    if arm.startswith(FROZEN_PREFIX):
+        return f"{arm.removeprefix(FROZEN_PREFIX)} frozen (no updates)"
+    return f"fine-tuned from {arm}"
 
 
 def plot_curves(
@@ -66,5 +73,7 @@ def plot_curves(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     # No "Software" tag: the PNG bytes then depend only on the data, not the matplotlib version.
-    figure.savefig(path, format="png", metadata={"Software": None})
+    image = io.BytesIO()
+    figure.savefig(image, format="png", metadata={"Software": None})
+    write_atomic(path, image.getvalue())
     return path

@@ -31,6 +31,7 @@ import numpy as np
 from skilltransfer.errors import UserError
 
 SCRATCH = "scratch"
+FROZEN_PREFIX = "frozen:"  # the arm of skill REF evaluated with no update: frozen:REF
 EVAL_FILE = "eval.csv"
 RUN_FILE = "run.json"
 CONFIG_FILE = "config.yaml"

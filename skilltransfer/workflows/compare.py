@@ -39,7 +39,8 @@ from skilltransfer.errors import UserError
 from skilltransfer.provenance import provenance
 from skilltransfer.registry import WEIGHTS_FILE, Checkpoint
 from skilltransfer.report import build_report, few_seeds_warning, find_runs, group_by_arm
-from skilltransfer.report.runs import code_state_of
+from skilltransfer.report.render import dump_json
+from skilltransfer.report.runs import FROZEN_PREFIX, code_state_of
 from skilltransfer.safefile import UnsafeFile, decode_text, read_regular, write_atomic
 from skilltransfer.schema import SEED_LIMIT
 from skilltransfer.workflows import launch
@@ -62,7 +63,7 @@ OWN_KEYS = (
     "allow_mixed",
 )
 # sweep values `arm=<prefix>REF`: a skill evaluated without updates, or fine-tuned as a control
-ROLE_PREFIXES = {"frozen:": "frozen", "control:": "control"}
+ROLE_PREFIXES = {FROZEN_PREFIX: "frozen", "control:": "control"}
 
 
 def split_role(arm: str) -> tuple[str, str]:
@@ -130,7 +131,7 @@ def run_frozen(cfg: DictConfig, run_dir: Path, init: Initialisation) -> str:
     if is_composite(init.checkpoint):  # never an arm compare-transfer writes (_frozen_arms)
         raise UserError(f"{init.reference} is a composite: no frozen arm (evaluate --from it)")
     init = dataclasses.replace(init, parts=TRANSFER_PARTS["all"])
-    arm = "frozen:" + arm_label(init.checkpoint, init.reference)  # the variant never applies
+    arm = FROZEN_PREFIX + arm_label(init.checkpoint, init.reference)  # the variant never applies
     trainer = Trainer(
         cfg,
         run_dir,
@@ -252,7 +253,11 @@ def main(argv: list[str]) -> int:
     if failed:
         raise UserError(f"{len(failed)} of {len(results)} runs failed: {failed[0]._return_value}")
 
+    command = shlex.join(["skilltransfer", "compare-transfer", *argv])
+    reproduce = {"commands": [command], "checkpoints": sources, "sweep": sweep}
     if not cfg.scratch or not sources:
+        # no report, but what made these runs is kept for the report that --runs joins them into
+        write_atomic(run_dir / "reproduce.json", dump_json(reproduce).encode())
         missing = "no scratch arm (scratch=false)" if sources else "no transferred arm (no --from)"
         print(
             f"runs in {run_dir / 'runs'}; {missing}, so no report: add "
@@ -260,12 +265,11 @@ def main(argv: list[str]) -> int:
             f"<other comparison>/runs {run_dir / 'runs'}"
         )
         return 0
-    command = shlex.join(["skilltransfer", "compare-transfer", *argv])
     paths = build_report(
         [run_dir / "runs"],
         run_dir,
         threshold=cfg.threshold,
-        extra={"commands": [command], "checkpoints": sources, "sweep": sweep},
+        extra=reproduce,
         reps=cfg.report.reps,
         seed=cfg.report.seed,
         allow_mixed=cfg.allow_mixed,
@@ -310,7 +314,7 @@ def _frozen_arms(cfg: DictConfig, sources: list[str], composites: list[str]) -> 
             f"compare-transfer: no frozen arm for the composite {', '.join(composites)} (its "
             f"own policy, without training: skilltransfer evaluate --from {composites[0]})"
         )
-    return [f"frozen:{source}" for source in sources if source not in composites]
+    return [FROZEN_PREFIX + source for source in sources if source not in composites]
 
 
 def _check_clean_code(allow_mixed: bool) -> None:
@@ -373,11 +377,8 @@ def rebuild(argv: list[str]) -> int:
             if not out.exists():
                 break
             out = home / f"rebuilt_{stamp}_{suffix}"
-    extra = _reproduce(home)
-    extra["commands"] = [
-        *extra.get("commands", []),
-        shlex.join(["skilltransfer", "compare-transfer", *argv]),
-    ]
+    extra = _joined_reproduce(dirs)
+    extra["commands"].append(shlex.join(["skilltransfer", "compare-transfer", *argv]))
     paths = build_report(
         dirs, out, threshold=values.get("threshold"), extra=extra, allow_mixed=allow_mixed
     )
@@ -402,6 +403,27 @@ def _check_compare_runs(dirs: list[Path]) -> None:
             f"only the {', '.join(arms)} arm under {', '.join(map(str, dirs))}; a transfer "
             "report needs scratch and at least one transferred arm"
         )
+
+
+def _joined_reproduce(dirs: list[Path]) -> dict:
+    """What the compare folders holding `dirs` recorded, joined: every folder's commands and
+    checkpoint references in order (each once), one folder's other settings as they are,
+    several folders' under `sweeps`. Their `rebuild` lines are dropped: this report's is its own
+    (`--runs` with every folder)."""
+    homes = list(dict.fromkeys(d.parent if d.name == "runs" else d for d in dirs))
+    recorded = [_reproduce(home) for home in homes]
+    joined: dict = {"commands": [], "checkpoints": []}
+    for entry in recorded:
+        joined["commands"] += [c for c in entry.pop("commands", []) if c not in joined["commands"]]
+        found = entry.pop("checkpoints", [])  # compare-transfer writes a list of references
+        found = [c for c in found if isinstance(c, str)] if isinstance(found, list) else []
+        joined["checkpoints"] += [c for c in found if c not in joined["checkpoints"]]
+        entry.pop("rebuild", None)
+    if not joined["checkpoints"]:
+        del joined["checkpoints"]
+    if len(recorded) == 1:
+        return {**recorded[0], **joined}
+    return {**joined, "sweeps": [entry for entry in recorded if entry]}
 
 
 def _reproduce(folder: Path) -> dict:
