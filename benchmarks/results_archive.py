@@ -345,6 +345,22 @@ def verify(names: list[str]) -> list[str]:
     return lines
 
 
+def scrub_file(path: Path) -> str:
+    """Rewrite the machine paths in one text file, in place (atomically); what was done."""
+    if path.is_symlink() or not path.is_file():
+        raise ArchiveError(f"{path}: not a regular file")
+    try:
+        text = path.read_bytes().decode()  # bytes: line endings stay as they are
+    except UnicodeDecodeError:
+        return f"left {path} as it is (not UTF-8 text: an image or other binary)"
+    if scrub(text) == text:
+        return f"{path}: no machine path"
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(scrub(text).encode())
+    tmp.replace(path)
+    return f"rewrote {path}"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].strip())
     sub = parser.add_subparsers(dest="command", required=True)
@@ -370,10 +386,7 @@ def main(argv: list[str] | None = None) -> int:
             print("\n".join(verify(args.experiments)))
         else:
             for path in args.files:
-                text = path.read_bytes().decode()  # bytes: line endings stay as they are
-                if scrub(text) != text:
-                    path.write_bytes(scrub(text).encode())
-                    print(f"rewrote {path}")
+                print(scrub_file(path))
     except ArchiveError as error:
         print(f"results_archive: {error}", file=sys.stderr)
         return 1

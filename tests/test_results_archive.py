@@ -93,6 +93,18 @@ def test_scrub_makes_machine_paths_relative():
     assert archive.scrub(kept) == kept
 
 
+def test_scrub_rewrites_text_files_and_leaves_images_alone(tmp_path):
+    """A report folder is scrubbed as a whole: its PNG is not text, so it is passed over."""
+    (tmp_path / "report.md").write_text("hydra.run.dir=/work/runs/transfer/s100\n")
+    image = b"\x89PNG\r\n\x1a\n\x00\xff"
+    (tmp_path / "curves.png").write_bytes(image)
+    assert archive.main(["scrub", str(tmp_path / "report.md"), str(tmp_path / "curves.png")]) == 0
+    assert (tmp_path / "report.md").read_text() == "hydra.run.dir=transfer/s100\n"  # /work/CO/x: x
+    assert (tmp_path / "curves.png").read_bytes() == image
+    (tmp_path / "link.md").symlink_to(tmp_path / "report.md")
+    assert archive.main(["scrub", str(tmp_path / "link.md")]) == 1
+
+
 def test_pack_is_deterministic_and_takes_only_run_files(results):
     experiment = make_experiment(results)
     assert "3 runs" in archive.pack("demo", None, drop_missing=False)
