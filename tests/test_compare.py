@@ -143,6 +143,18 @@ def test_a_variant_arm_joins_an_earlier_comparison(pretrained, capsys):
     assert ("base@v1+q_recentre", "frozen:base@v1") in pairs
 
 
+def test_an_agent_setting_away_from_the_skill_names_its_own_arm(pretrained):
+    """Fine-tuned at another temperature than the skill was trained with, the arm is not the
+    plain arm of that skill: joined with --runs, the two must not be pooled."""
+    argv = ["compare-transfer", "--from", "base", "task=multigoal_single", "seeds=1", *TINY]
+    assert (
+        main([*argv, "scratch=false", "frozen=false", "agent.alpha=0.5", "hydra.run.dir=hot"]) == 0
+    )
+    [run] = [json.loads(p.read_text()) for p in (pretrained / "hot" / "runs").glob("*/run.json")]
+    assert run["arm"] == "base@v1+alpha=0.5" and run["source"] == "base@v1"
+    assert run["checkpoint"] == "multigoal_single-from-base-alpha0.5-seed0@v1"
+
+
 def test_the_scratch_arm_runs_alone_before_the_skill_exists(pretrained, capsys):
     """Without --from only the scratch seeds run (no report yet); a later scratch=false run of
     the transferred arm joins them with --runs."""

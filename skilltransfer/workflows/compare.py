@@ -22,6 +22,7 @@ import dataclasses
 import io
 import json
 import os
+import re
 import shlex
 import sys
 from collections.abc import Iterator
@@ -48,6 +49,7 @@ from skilltransfer.workflows.arguments import override_key, override_keys, split
 from skilltransfer.workflows.finetune import TRANSFER_PARTS, prepare, transfer_variant
 from skilltransfer.workflows.run_folder import check_run_folder
 from skilltransfer.workflows.run_setup import Initialisation
+from skilltransfer.workflows.skill_agent import departed_settings
 from skilltransfer.workflows.train import Trainer, train
 
 # keys of compare-transfer itself, not passed on to the runs
@@ -63,6 +65,7 @@ OWN_KEYS = (
     "allow_mixed",
 )
 # sweep values `arm=<prefix>REF`: a skill evaluated without updates, or fine-tuned as a control
+NOT_IN_NAMES = re.compile(r"[^A-Za-z0-9_.-]")  # a variant word in a checkpoint name: '=' dropped
 ROLE_PREFIXES = {FROZEN_PREFIX: "frozen", "control:": "control"}
 
 
@@ -95,7 +98,8 @@ def run_job(cfg: DictConfig) -> str:
             name = cfg.name or f"{cfg.task}-scratch-seed{cfg.seed}"
             return train(cfg, run_dir, name=name, arm="scratch", role=role).ref
         # the sweep's overrides: the command line's agent keys win over the skill's settings
-        init = prepare(ref, cfg, overrides=list(HydraConfig.get().overrides.task))
+        overrides = list(HydraConfig.get().overrides.task)
+        init = prepare(ref, cfg, overrides=overrides)
         if digest is not None and init.checkpoint.metadata["files"][WEIGHTS_FILE] != digest:
             raise UserError(
                 f"{ref} changed after compare-transfer checked it (its weights' digest differs); "
@@ -105,9 +109,10 @@ def run_job(cfg: DictConfig) -> str:
         if role == "frozen":
             save_config(cfg, run_dir)  # a training run's `train` saves it
             return run_frozen(cfg, run_dir, init)
-        variant = transfer_variant(cfg)
-        arm = "+".join([arm_label(init.checkpoint, source), *variant])  # cheetah-any@v1+q_recentre
-        tag = "".join("-" + word.replace("=", "") for word in variant)
+        # an arm fine-tuned another way is another arm: cheetah-any@v1+q_recentre+alpha=1.0
+        variant = [*transfer_variant(cfg), *departed_settings(init.checkpoint, cfg, overrides)]
+        arm = "+".join([arm_label(init.checkpoint, source), *variant])
+        tag = "".join("-" + NOT_IN_NAMES.sub("", word) for word in variant)  # -q_recentre-alpha1.0
         name = cfg.name or f"{cfg.task}-from-{init.checkpoint.name}{tag}-seed{cfg.seed}"
         return train(cfg, run_dir, name=name, arm=arm, init=init, parent=source, role=role).ref
 

@@ -80,6 +80,19 @@ def take_agent_settings(
     return [settings_line(ref, taken), *departures]
 
 
+def departed_settings(checkpoint: Checkpoint, cfg: DictConfig, overrides: list[str]) -> list[str]:
+    """`key=value` for each agent key the command line set away from what `checkpoint` was
+    trained with: fine-tuned so, a compare-transfer arm is not the plain arm of that skill."""
+    if is_composite(checkpoint):  # its parts' settings apply (composite_start)
+        return []
+    saved, explicit = saved_agent(checkpoint), explicit_agent_keys(overrides)
+    return [
+        f"{key}={_show(_plain(cfg.agent[key]))}"
+        for key, theirs in saved.items()
+        if key in explicit and _plain(cfg.agent[key]) != theirs
+    ]
+
+
 def settings_line(ref: str, taken: dict[str, Any]) -> str:
     """'agent settings from REF: double_q=true tau=0.005' (the ones that differ from the
     defaults they replaced)."""
