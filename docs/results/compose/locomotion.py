@@ -20,11 +20,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from run import run_episodes  # the multigoal script beside this one
+from run import paired_row, run_episodes, with_holm  # the multigoal script beside this one
 
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Registry
-from skilltransfer.report.stats import holm, sign_flip_test
 from skilltransfer.workflows import compose
 
 HERE = Path(__file__).parent
@@ -88,26 +87,11 @@ def measure(registry: Registry, seed: int) -> dict:
 def comparisons(results: dict) -> list[dict]:
     rows = []
     for a, b in COMPARISONS:
-        pairs = [(int(s), r[a], r[b]) for s, r in results.items() if a in r and b in r]
-        pairs.sort(key=lambda pair: pair[0])
+        pairs = sorted((int(s), r[a], r[b]) for s, r in results.items() if a in r and b in r)
         diffs = [first["mean_return"] - second["mean_return"] for _, first, second in pairs]
-        test = sign_flip_test(diffs)
-        rows.append(
-            {
-                "task": TASK,
-                "a": a,
-                "b": b,
-                "metric": f"mean return, {EPISODES} stochastic episodes",
-                "seeds": [seed for seed, _, _ in pairs],
-                "differences": [round(d, 4) for d in diffs],
-                "difference": round(float(np.mean(diffs)), 4) if diffs else None,
-                "p": test["p"],
-                "method": test["method"],
-            }
-        )
-    for row, adjusted in zip(rows, holm([row["p"] for row in rows]), strict=True):
-        row["p_holm"] = adjusted
-    return rows
+        metric = f"mean return, {EPISODES} stochastic episodes"
+        rows.append(paired_row(TASK, a, b, metric, [seed for seed, _, _ in pairs], diffs))
+    return with_holm(rows)
 
 
 def main() -> None:

@@ -144,20 +144,35 @@ def comparisons(results: dict) -> list[dict]:
                 continue
             seeds.append(int(seed))
             diffs.append(first["mean_return"] - second["mean_return"])
-        test = sign_flip_test(diffs)
         rows.append(
-            {
-                "task": ARMS[arm][2],
-                "a": a,
-                "b": b,
-                "metric": "mean return, 100 stochastic episodes",
-                "seeds": seeds,
-                "differences": [round(d, 4) for d in diffs],
-                "difference": round(float(np.mean(diffs)), 4) if diffs else None,
-                "p": test["p"],
-                "method": test["method"],
-            }
+            paired_row(
+                ARMS[arm][2], a, b, f"mean return, {EPISODES} stochastic episodes", seeds, diffs
+            )
         )
+    return with_holm(rows)
+
+
+def paired_row(
+    task: str, a: str, b: str, metric: str, seeds: list[int], diffs: list[float]
+) -> dict:
+    """One paired comparison (a - b by seed): the differences, their mean, the exact sign-flip
+    p (also used by locomotion.py)."""
+    test = sign_flip_test(diffs)
+    return {
+        "task": task,
+        "a": a,
+        "b": b,
+        "metric": metric,
+        "seeds": seeds,
+        "differences": [round(d, 4) for d in diffs],
+        "difference": round(float(np.mean(diffs)), 4) if diffs else None,
+        "p": test["p"],
+        "method": test["method"],
+    }
+
+
+def with_holm(rows: list[dict]) -> list[dict]:
+    """`rows` with `p_holm`: Holm over every row given."""
     for row, adjusted in zip(rows, holm([row["p"] for row in rows]), strict=True):
         row["p_holm"] = adjusted
     return rows
