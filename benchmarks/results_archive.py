@@ -186,9 +186,14 @@ def write_archive(experiment_dir: Path, members: dict[str, bytes]) -> None:
         f"{hashlib.sha256(members[name]).hexdigest()}  {name}\n" for name in sorted(members)
     )
     for filename, data in ((ARCHIVE, packed), (SHA_LIST, listing.encode())):
-        temporary = experiment_dir / f".{filename}.partial"
-        temporary.write_bytes(data)
-        temporary.replace(experiment_dir / filename)
+        _replace_file(experiment_dir / filename, data)
+
+
+def _replace_file(path: Path, data: bytes) -> None:
+    """Write `data` beside `path`, then rename it over `path`: a reader sees old or new, whole."""
+    temporary = path.with_name(f".{path.name}.partial")
+    temporary.write_bytes(data)
+    temporary.replace(path)
 
 
 def _number(value: float | None) -> str:
@@ -353,11 +358,10 @@ def scrub_file(path: Path) -> str:
         text = path.read_bytes().decode()  # bytes: line endings stay as they are
     except UnicodeDecodeError:
         return f"left {path} as it is (not UTF-8 text: an image or other binary)"
-    if scrub(text) == text:
+    scrubbed = scrub(text)
+    if scrubbed == text:
         return f"{path}: no machine path"
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(scrub(text).encode())
-    tmp.replace(path)
+    _replace_file(path, scrubbed.encode())
     return f"rewrote {path}"
 
 

@@ -65,8 +65,8 @@ OWN_KEYS = (
     "allow_mixed",
 )
 # sweep values `arm=<prefix>REF`: a skill evaluated without updates, or fine-tuned as a control
-NOT_IN_NAMES = re.compile(r"[^A-Za-z0-9_.-]")  # a variant word in a checkpoint name: '=' dropped
 ROLE_PREFIXES = {FROZEN_PREFIX: "frozen", "control:": "control"}
+NOT_IN_NAMES = re.compile(r"[^A-Za-z0-9_.-]")  # a variant word in a checkpoint name: '=' dropped
 
 
 def split_role(arm: str) -> tuple[str, str]:
@@ -98,8 +98,7 @@ def run_job(cfg: DictConfig) -> str:
             name = cfg.name or f"{cfg.task}-scratch-seed{cfg.seed}"
             return train(cfg, run_dir, name=name, arm="scratch", role=role).ref
         # the sweep's overrides: the command line's agent keys win over the skill's settings
-        overrides = list(HydraConfig.get().overrides.task)
-        init = prepare(ref, cfg, overrides=overrides)
+        init = prepare(ref, cfg, overrides=list(HydraConfig.get().overrides.task))
         if digest is not None and init.checkpoint.metadata["files"][WEIGHTS_FILE] != digest:
             raise UserError(
                 f"{ref} changed after compare-transfer checked it (its weights' digest differs); "
@@ -110,7 +109,7 @@ def run_job(cfg: DictConfig) -> str:
             save_config(cfg, run_dir)  # a training run's `train` saves it
             return run_frozen(cfg, run_dir, init)
         # an arm fine-tuned another way is another arm: cheetah-any@v1+q_recentre+alpha=1.0
-        variant = [*transfer_variant(cfg), *departed_settings(init.checkpoint, cfg, overrides)]
+        variant = [*transfer_variant(cfg), *departed_settings(init.checkpoint, cfg)]
         arm = "+".join([arm_label(init.checkpoint, source), *variant])
         tag = "".join("-" + NOT_IN_NAMES.sub("", word) for word in variant)  # -q_recentre-alpha1.0
         name = cfg.name or f"{cfg.task}-from-{init.checkpoint.name}{tag}-seed{cfg.seed}"

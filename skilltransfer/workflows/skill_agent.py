@@ -80,17 +80,16 @@ def take_agent_settings(
     return [settings_line(ref, taken), *departures]
 
 
-def departed_settings(checkpoint: Checkpoint, cfg: DictConfig, overrides: list[str]) -> list[str]:
-    """`key=value` for each agent key the command line set away from what `checkpoint` was
-    trained with: fine-tuned so, a compare-transfer arm is not the plain arm of that skill."""
+def departed_settings(checkpoint: Checkpoint, cfg: DictConfig) -> list[str]:
+    """`key=value` for each of `cfg.agent`'s settings that differs from what `checkpoint` was
+    trained with, once `take_skill_agent` has given it the skill's settings wherever the command
+    line left them: so every difference left is an override. Fine-tuned so, a compare-transfer
+    arm is not the plain arm of that skill."""
     if is_composite(checkpoint):  # its parts' settings apply (composite_start)
         return []
-    saved, explicit = saved_agent(checkpoint), explicit_agent_keys(overrides)
-    return [
-        f"{key}={_show(_plain(cfg.agent[key]))}"
-        for key, theirs in saved.items()
-        if key in explicit and _plain(cfg.agent[key]) != theirs
-    ]
+    saved = saved_agent(checkpoint)
+    ours = {key: _plain(cfg.agent[key]) for key in saved}
+    return [f"{key}={_show(ours[key])}" for key in saved if ours[key] != saved[key]]
 
 
 def settings_line(ref: str, taken: dict[str, Any]) -> str:
