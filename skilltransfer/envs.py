@@ -125,7 +125,7 @@ def _custom_tasks() -> list[TaskInfo]:
         TaskInfo(
             "walker_slow_backward",
             "walker",
-            "target: walk backward slowly, r = stand * (1 + 5 band(-v)) / 6, band 1 at 0.75-1.25",
+            "target: walk backward slowly, r = stand * (1 + 5 band(-v)) / 6, band 1 at 0.4-0.6",
             _custom(walker.slow_backward),
         ),
         *_quadruped_tasks(),

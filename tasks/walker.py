@@ -27,7 +27,9 @@ TIME_LIMIT = 25.0  # seconds, as the suite's walker
 CONTROL_TIMESTEP = 0.025  # seconds, as the suite's walker
 STAND_HEIGHT = 1.2  # torso height (m) above which the standing term is 1, as the suite's
 RUN_SPEED = 8.0  # m/s at which the speed term saturates, as the suite's walker_run
-SLOW_BAND, SLOW_MARGIN = (0.75, 1.25), 0.75  # walker_slow_backward's band (m/s)
+# walker_slow_backward's band (m/s): halved from 0.75-1.25 by the transfer plan's pilot rule
+# (docs/results/transfer/README.md#pilot-walker_slow_backward-tuning-seeds-0-and-1-not-a-result).
+SLOW_BAND, SLOW_MARGIN = (0.4, 0.6), 0.4
 
 
 def _stand_reward(physics: walker.Physics) -> float:
@@ -74,11 +76,11 @@ class RunBackward(walker.PlanarWalker):
 
 
 class SlowBackward(walker.PlanarWalker):
-    """Walk backward at 0.75-1.25 m/s, upright: running (what the broad reward pays most for)
+    """Walk backward at 0.4-0.6 m/s, upright: running (what the broad reward pays most for)
     earns only the standing floor, as standing still does.
 
-    r = stand * (1 + 5 band(-v)) / 6, band = tolerance(-v, bounds (0.75, 1.25), margin 0.75,
-    linear): 1 in the band, 0 at rest, forward, or backward at 2 m/s and faster.
+    r = stand * (1 + 5 band(-v)) / 6, band = tolerance(-v, bounds (0.4, 0.6), margin 0.4,
+    linear): 1 in the band, 0 at rest, forward, or backward at 1 m/s and faster.
     Episode 25 s, control timestep 0.025 s (1000 steps).
     """
 

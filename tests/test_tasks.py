@@ -87,7 +87,7 @@ def test_run_backward_pays_nothing_for_forward_motion(task):
 
 
 @pytest.mark.parametrize(
-    "task, band, margin", [("cheetah", (1.0, 1.5), 1.0), ("walker", (0.75, 1.25), 0.75)]
+    "task, band, margin", [("cheetah", (1.0, 1.5), 1.0), ("walker", (0.4, 0.6), 0.4)]
 )
 def test_slow_backward_pays_a_band_of_backward_speeds_only(task, band, margin):
     env = make_env(f"{task}_slow_backward")
