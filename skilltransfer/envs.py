@@ -91,6 +91,8 @@ def _custom_tasks() -> list[TaskInfo]:
     """The tasks of tasks/: each broad task is listed before the targets it serves."""
     from skilltransfer.tasks import cheetah, swimmer, walker
 
+    # The slow targets' bands are tuned by pilots (docs/results/transfer/), so read, not copied.
+    (c_lo, c_hi), (w_lo, w_hi) = cheetah.SLOW_BAND, walker.SLOW_BAND
     return [
         TaskInfo(
             "cheetah_run_any",
@@ -107,7 +109,8 @@ def _custom_tasks() -> list[TaskInfo]:
         TaskInfo(
             "cheetah_slow_backward",
             "cheetah",
-            "target: move backward slowly, r = 1 at -v in [1, 1.5] m/s, 0 at 0 and 2.5 m/s",
+            f"target: move backward slowly, r = 1 at -v in [{c_lo:g}, {c_hi:g}] m/s, 0 at 0 and "
+            f"{c_hi + cheetah.SLOW_MARGIN:g} m/s",
             _custom(cheetah.slow_backward),
         ),
         TaskInfo(
@@ -125,7 +128,8 @@ def _custom_tasks() -> list[TaskInfo]:
         TaskInfo(
             "walker_slow_backward",
             "walker",
-            "target: walk backward slowly, r = stand * (1 + 5 band(-v)) / 6, band 1 at 0.4-0.6",
+            "target: walk backward slowly, r = stand * (1 + 5 band(-v)) / 6, "
+            f"band 1 at {w_lo:g}-{w_hi:g}",
             _custom(walker.slow_backward),
         ),
         *_quadruped_tasks(),
