@@ -114,6 +114,13 @@ def _custom_tasks() -> list[TaskInfo]:
             _custom(cheetah.slow_backward),
         ),
         TaskInfo(
+            "cheetah_slow_forward",
+            "cheetah",
+            f"target: move forward slowly, r = 1 at v in [{c_lo:g}, {c_hi:g}] m/s, 0 at 0 and "
+            f"{c_hi + cheetah.SLOW_MARGIN:g} m/s",
+            _custom(cheetah.slow_forward),
+        ),
+        TaskInfo(
             "walker_run_any",
             "walker",
             "broad: run forward or backward, r = stand * (1 + 5 min(|v|/8, 1)) / 6",

@@ -1,5 +1,5 @@
-"""Cheetah family: run in either direction (broad); run backward, and move backward slowly
-(targets).
+"""Cheetah family: run in either direction (broad); run backward, and move backward or forward
+slowly (targets).
 
 Both tasks are the suite's `cheetah_run` with a different reward: the same model, Physics,
 start state (joints uniform in their limits, then 200 settling steps) and observations
@@ -16,7 +16,7 @@ from .rewards import speed_band, speed_ramp
 
 TIME_LIMIT = 10.0  # seconds, as the suite's cheetah
 RUN_SPEED = 10.0  # m/s at which the reward saturates, as the suite's cheetah_run
-# cheetah_slow_backward's band (m/s): the 100k-step run-any skills run faster (2-3 m/s)
+# the slow targets' band (m/s): the 100k-step run-any skills run faster (2-3 m/s)
 SLOW_BAND, SLOW_MARGIN = (1.0, 1.5), 1.0
 
 
@@ -42,16 +42,21 @@ class RunBackward(cheetah.Cheetah):
         return speed_ramp(-physics.speed(), RUN_SPEED)
 
 
-class SlowBackward(cheetah.Cheetah):
-    """Move backward at 1-1.5 m/s: a speed that the broad reward pays little for, so a skill
-    that runs must slow down, and one that learned only the forward mode must turn.
+class Slow(cheetah.Cheetah):
+    """Move at 1-1.5 m/s in one direction: a speed that the broad reward pays little for, so a
+    skill that runs must slow down, and one that learned only the other direction must turn.
 
-    r = tolerance(-v, bounds (1, 1.5), margin 1, linear): 1 in the band, 0 at rest, moving
-    forward, or backward at 2.5 m/s and faster. Episode 10 s, control timestep 0.01 s.
+    r = tolerance(d * v, bounds (1, 1.5), margin 1, linear), d = -1 backward, +1 forward: 1 in
+    the band, 0 at rest, moving the other way, or at 2.5 m/s and faster. Episode 10 s, control
+    timestep 0.01 s.
     """
 
+    def __init__(self, direction: int, random: int | None = None) -> None:
+        super().__init__(random=random)
+        self._direction = direction
+
     def get_reward(self, physics: cheetah.Physics) -> float:
-        return speed_band(-physics.speed(), *SLOW_BAND, SLOW_MARGIN)
+        return speed_band(self._direction * physics.speed(), *SLOW_BAND, SLOW_MARGIN)
 
 
 def _environment(task: cheetah.Cheetah) -> control.Environment:
@@ -71,4 +76,9 @@ def run_backward(seed: int | None = None) -> control.Environment:
 
 def slow_backward(seed: int | None = None) -> control.Environment:
     """`cheetah_slow_backward`, seeded like a suite task (`random=seed`)."""
-    return _environment(SlowBackward(random=seed))
+    return _environment(Slow(-1, random=seed))
+
+
+def slow_forward(seed: int | None = None) -> control.Environment:
+    """`cheetah_slow_forward`, seeded like a suite task (`random=seed`)."""
+    return _environment(Slow(+1, random=seed))

@@ -16,7 +16,12 @@ from skilltransfer.envs import (
 from skilltransfer.errors import UserError
 
 CUSTOM = {
-    "cheetah": ["cheetah_run_any", "cheetah_run_backward", "cheetah_slow_backward"],
+    "cheetah": [
+        "cheetah_run_any",
+        "cheetah_run_backward",
+        "cheetah_slow_backward",
+        "cheetah_slow_forward",
+    ],
     "walker": ["walker_run_any", "walker_run_backward", "walker_slow_backward"],
     "quadruped": [
         "quadruped_run_any",

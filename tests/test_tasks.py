@@ -87,25 +87,31 @@ def test_run_backward_pays_nothing_for_forward_motion(task):
 
 
 @pytest.mark.parametrize(
-    "task, band, margin", [("cheetah", (1.0, 1.5), 1.0), ("walker", (0.4, 0.6), 0.4)]
+    "task, sign, band, margin",
+    [
+        ("cheetah_slow_backward", -1, (1.0, 1.5), 1.0),
+        ("cheetah_slow_forward", 1, (1.0, 1.5), 1.0),
+        ("walker_slow_backward", -1, (0.4, 0.6), 0.4),
+    ],
 )
-def test_slow_backward_pays_a_band_of_backward_speeds_only(task, band, margin):
-    env = make_env(f"{task}_slow_backward")
-    floor = 1 / 6 if task == "walker" else 0.0  # the walker's standing floor (rest pose: 1)
+def test_slow_targets_pay_a_band_of_speeds_in_one_direction_only(task, sign, band, margin):
+    env = make_env(task)
+    floor = 1 / 6 if task.startswith("walker") else 0.0  # the walker's standing floor
 
-    def paid(velocity: float) -> float:
-        _set_planar_velocity(env, "rootx", velocity)
-        return (_reward(env) - floor) / (1 - floor)  # the band's own value, 0 to 1
+    def paid(speed: float) -> float:
+        """The band's own value (0 to 1) at `speed` m/s along the target's direction."""
+        _set_planar_velocity(env, "rootx", sign * speed)
+        return (_reward(env) - floor) / (1 - floor)
 
     for inside in np.linspace(*band, 5):
-        assert paid(-inside) == pytest.approx(1.0, abs=1e-6)
+        assert paid(inside) == pytest.approx(1.0, abs=1e-6)
     assert paid(0.0) == pytest.approx(0.0, abs=1e-6)
-    assert paid(-(band[1] + margin)) == pytest.approx(0.0, abs=1e-6)  # running earns nothing
-    assert paid(-8.0) == pytest.approx(0.0, abs=1e-6)
-    assert paid(-(band[1] + margin / 2)) == pytest.approx(0.5, abs=1e-6)  # linear in between
-    assert paid(-band[0] / 2) == pytest.approx(0.5, abs=1e-6)
-    for forward in (0.5, 1.2, 4.0):
-        assert paid(forward) == pytest.approx(0.0, abs=1e-6)
+    assert paid(band[1] + margin) == pytest.approx(0.0, abs=1e-6)  # running earns nothing
+    assert paid(8.0) == pytest.approx(0.0, abs=1e-6)
+    assert paid(band[1] + margin / 2) == pytest.approx(0.5, abs=1e-6)  # linear in between
+    assert paid(band[0] / 2) == pytest.approx(0.5, abs=1e-6)
+    for other_way in (0.5, 1.2, 4.0):
+        assert paid(-other_way) == pytest.approx(0.0, abs=1e-6)
 
 
 def test_walker_reward_is_the_standing_term_times_walker_runs_speed_shape():
@@ -396,6 +402,7 @@ def test_listing_table_and_family_filter(capsys):
         "cheetah_run_any",
         "cheetah_run_backward",
         "cheetah_slow_backward",
+        "cheetah_slow_forward",
     ]
     assert all(line.split()[1:5] == ["cheetah", "17", "6", "1000"] for line in lines[1:])
 
