@@ -6,9 +6,10 @@ heading, per quarter of fresh deterministic episodes of quadruped_walk_away.
 benchmarks/travel.py says how far a skill ends from its start; this says when it got there.
 Per quarter (5 s) of each episode: the mean distance from the start, the torso's horizontal
 speed, its velocity along the direction away from the start (what quadruped_walk_away pays,
-saturating at 0.5 m/s) and the cosine between the torso's heading and that direction. A skill
-that meanders keeps its speed while the heading swings; one that stalls keeps its heading
-while the speed away falls. REF is what `--from` takes.
+saturating at 0.5 m/s) and the cosine between the torso's heading (its x axis) and that
+direction. A skill that stops gaining distance keeps some speed while the speed away falls;
+the cosine says where the torso points, which need not be where a quadruped's gait goes.
+REF is what `--from` takes.
 """
 
 from __future__ import annotations
@@ -34,9 +35,8 @@ def segments(ref: str, registry: str | None, episodes: int, seed: int) -> list[d
         timestep, rows = env.reset(), []
         while not timestep.last():
             timestep = env.step(policy.act(timestep.observation, deterministic=True))
-            position, velocity = physics.torso_xy(), physics.world_velocity()[:2]
-            distance = float(np.linalg.norm(position))
-            away = position / max(distance, 1e-6)
+            velocity, away = physics.world_velocity()[:2], physics.away()  # what the task pays
+            distance = float(np.linalg.norm(physics.torso_xy()))
             heading = physics.heading() / max(float(np.linalg.norm(physics.heading())), 1e-9)
             rows.append(
                 (distance, float(np.linalg.norm(velocity)), float(velocity @ away), heading @ away)

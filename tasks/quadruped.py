@@ -103,6 +103,16 @@ class Physics(quadruped.Physics):
         rotation = self.named.data.xmat["torso"].reshape(3, 3)
         return rotation[:2, 0].copy()
 
+    def away(self) -> np.ndarray:
+        """The unit vector from the start (the origin) to the torso in the floor's plane; at the
+        start itself, along the torso's horizontal velocity (any direction is away there)."""
+        position = self.torso_xy()
+        distance = float(np.linalg.norm(position))
+        if distance > 1e-6:
+            return position / distance
+        velocity = self.world_velocity()[:2]
+        return velocity / (np.linalg.norm(velocity) + 1e-12)
+
     def world_velocity(self) -> np.ndarray:
         """The torso's velocity in the world frame: the suite's `torso_velocity`, rotated."""
         rotation = self.named.data.xmat["torso"].reshape(3, 3)
@@ -190,14 +200,7 @@ class WalkAway(_QuadrupedTask):
     """
 
     def get_reward(self, physics: Physics) -> float:
-        velocity, position = physics.world_velocity()[:2], physics.torso_xy()
-        distance = float(np.linalg.norm(position))
-        away = (
-            position / distance
-            if distance > 1e-6
-            else velocity / (np.linalg.norm(velocity) + 1e-12)
-        )
-        return upright(physics) * walk_move(float(velocity @ away))
+        return upright(physics) * walk_move(float(physics.world_velocity()[:2] @ physics.away()))
 
 
 class WalkAlong(_QuadrupedTask):
