@@ -32,3 +32,13 @@ def test_shipped_walk_away_skill_is_measured_in_its_own_terms():
     for row in rows:
         assert row["distance_m"] > 0 and -1.0 <= row["cos_heading_away"] <= 1.0
         assert row["speed_m_s"] >= abs(row["speed_away_m_s"])  # a component of the speed
+
+
+def test_seen_radius_pulls_far_positions_back_along_their_direction():
+    far = {"position": np.array([3.0, 4.0]), "heading": np.array([1.0, 0.0])}
+    pulled = segments.seen(far, 2.0)
+    assert pulled["position"] == pytest.approx([1.2, 1.6])  # radius 2, direction (0.6, 0.8)
+    assert pulled["heading"] is far["heading"]
+    near = {"position": np.array([0.3, -0.4])}
+    assert segments.seen(near, 2.0)["position"] == pytest.approx([0.3, -0.4])
+    assert segments.seen(far, None) is far
