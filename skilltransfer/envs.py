@@ -167,6 +167,12 @@ def _quadruped_tasks() -> list[TaskInfo]:
             _custom(quadruped.walk_away),
         ),
         TaskInfo(
+            "quadruped_trot_away",
+            "quadruped",
+            "broad: walk_away paying on to 1 m/s, r = upright * (1 + clip(v_away/0.5, -1, 2)) / 3",
+            _custom(quadruped.trot_away),
+        ),
+        TaskInfo(
             "quadruped_walk_x",
             "quadruped",
             "part: walk along world +x, r = upright * (1 + clip(v_x/0.5, -1, 1)) / 2",

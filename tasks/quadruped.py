@@ -1,5 +1,5 @@
-"""Quadruped family: run, or walk away, in any direction (broad); reach a goal behind walls;
-walk along a world axis, or two at once (the locomotion pair of skill composition).
+"""Quadruped family: run, walk away or trot away, in any direction (broad); reach a goal behind
+walls; walk along a world axis, or two at once (the locomotion pair of skill composition).
 
 The quadruped stands in for the Ant of Haarnoja et al. (2017), section 5.3: pretrain on
 "run in any direction", fine-tune on goals that walls hide from the straight path. Every member
@@ -57,6 +57,7 @@ TIME_LIMIT = 20.0  # seconds, as the suite's quadruped
 CONTROL_TIMESTEP = 0.02  # seconds, as the suite's quadruped
 RUN_SPEED = 5.0  # m/s at which the speed term saturates, as the suite's quadruped_run
 WALK_SPEED = 0.5  # m/s, as the suite's quadruped_walk
+TROT_SPEED = 1.0  # m/s: quadruped_trot_away's saturation, twice the criterion's 0.4 m/s net
 WALL_HEIGHT = 1.0  # m; the torso rides ~0.6 m high, so it cannot step over a wall
 # the torso's clearance from a wall on the goal reward's path: half the body's width with legs
 PATH_CLEARANCE = 0.6
@@ -119,13 +120,14 @@ class Physics(quadruped.Physics):
         return rotation @ self.torso_velocity()
 
 
-def walk_move(speed: float) -> float:
+def walk_move(speed: float, full_speed: float = WALK_SPEED) -> float:
     """The walking tasks' move term of a speed (m/s) along their direction: 0 at -0.5 (walking
-    back), 1/2 at rest, 1 at 0.5 (the suite's quadruped_walk speed) and beyond; linear between."""
+    back), 1 at `full_speed` (the suite's quadruped_walk speed, 0.5, unless given) and beyond;
+    linear between, so 1/2 at rest when full_speed is 0.5 and 1/3 when it is 1."""
     return rewards.tolerance(
         speed,
-        bounds=(WALK_SPEED, float("inf")),
-        margin=2 * WALK_SPEED,
+        bounds=(full_speed, float("inf")),
+        margin=full_speed + WALK_SPEED,
         value_at_margin=0,
         sigmoid="linear",
     )
@@ -197,10 +199,21 @@ class WalkAway(_QuadrupedTask):
     with 0.5 m/s in place of 5, is earned by rocking on the spot: a 150k-step pretraining on it
     scored 780 and ended 1.1 m from the start after 20 s (docs/results.md). Episode 20 s,
     control timestep 0.02 s (1000 steps).
+
+    `full_speed` = TROT_SPEED is quadruped_trot_away: the same slope, paying on up to 1 m/s,
+    r = upright * (1 + clip(v_away / 0.5, -1, 2)) / 3, which is 2/3 of walk_away's reward
+    below 0.5 m/s (so reward scale 450 there is walk_away's 300). Walk_away stops paying at
+    0.5 m/s, leaving a skill no margin over the travel criterion's 0.4 m/s net
+    (docs/results/quadruped_travel/).
     """
 
+    def __init__(self, full_speed: float = WALK_SPEED, random: int | None = None) -> None:
+        super().__init__(random=random)
+        self.full_speed = full_speed
+
     def get_reward(self, physics: Physics) -> float:
-        return upright(physics) * walk_move(float(physics.world_velocity()[:2] @ physics.away()))
+        v_away = float(physics.world_velocity()[:2] @ physics.away())
+        return upright(physics) * walk_move(v_away, self.full_speed)
 
 
 class WalkAlong(_QuadrupedTask):
@@ -303,9 +316,16 @@ def run_any(seed: int | None = None) -> control.Environment:
     return _environment(make_model(floor_size=TIME_LIMIT * RUN_SPEED), RunAny(random=seed))
 
 
-def walk_away(seed: int | None = None) -> control.Environment:
-    """`quadruped_walk_away`, on the run floor too (100 m), seeded with `random=seed`."""
-    return _environment(make_model(floor_size=TIME_LIMIT * RUN_SPEED), WalkAway(random=seed))
+def walk_away(seed: int | None = None, full_speed: float = WALK_SPEED) -> control.Environment:
+    """`quadruped_walk_away` (or, at TROT_SPEED, `quadruped_trot_away`), on the run floor too
+    (100 m), seeded with `random=seed`."""
+    task = WalkAway(full_speed, random=seed)
+    return _environment(make_model(floor_size=TIME_LIMIT * RUN_SPEED), task)
+
+
+def trot_away(seed: int | None = None) -> control.Environment:
+    """`quadruped_trot_away`: walk_away paying on up to TROT_SPEED."""
+    return walk_away(seed, TROT_SPEED)
 
 
 # the axes of the walk_along tasks

@@ -26,6 +26,7 @@ CUSTOM = {
     "quadruped": [
         "quadruped_run_any",
         "quadruped_walk_away",
+        "quadruped_trot_away",
         "quadruped_walk_x",
         "quadruped_walk_y",
         "quadruped_walk_xy",

@@ -167,6 +167,27 @@ def test_quadruped_walk_away_pays_the_speed_away_from_the_start():
     assert _reward(env) == pytest.approx(0.5, abs=1e-6)
 
 
+def test_quadruped_trot_away_pays_walk_aways_slope_on_up_to_1_m_s():
+    """(1 + clip(v_away / 0.5, -1, 2)) / 3: 2/3 of walk_away's reward below 0.5 m/s."""
+    trot, walk = make_env("quadruped_trot_away"), make_env("quadruped_walk_away")
+    out = np.array([0.6, 0.8])
+    for speed, expected in [
+        (-1.0, 0.0),
+        (-0.25, 0.5 / 3),
+        (0.0, 1 / 3),
+        (0.25, 0.5),
+        (0.5, 2 / 3),
+        (0.75, 5 / 6),
+        (1.0, 1.0),
+        (3.0, 1.0),
+    ]:
+        for env in (trot, walk):
+            _set_quadruped(env, xy=2 * out, yaw=0.3, velocity=speed * out)
+        assert _reward(trot) == pytest.approx(expected, abs=1e-6), speed
+        if speed <= 0.5:
+            assert _reward(trot) == pytest.approx(2 / 3 * _reward(walk), abs=1e-6), speed
+
+
 def test_quadruped_walk_along_pays_world_axes_and_their_mean():
     """walk_x / walk_y pay (1 + clip(v_axis / 0.5, -1, 1)) / 2 whatever the heading; walk_xy
     the mean of the two, so a diagonal walk earns sqrt(2) times an axis walk's gain."""
