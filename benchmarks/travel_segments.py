@@ -11,10 +11,10 @@ saturating at 0.5 m/s) and the cosine between the torso's heading (its x axis) a
 direction. A skill that stops gaining distance keeps some speed while the speed away falls;
 the cosine says where the torso points, which need not be where a quadruped's gait goes.
 REF is what `--from` takes: any quadruped-family skill (trot_away's start and dynamics are
-walk_away's, so its skills are measured on the same episodes). With --seen-radius R the policy observes its `position` pulled
-back onto the circle of radius R whenever it is farther out (the direction kept, so "away" is
-unchanged): a diagnostic of whether the skill fails far from the start because it sees
-positions that its training rarely reached.
+walk_away's, so its skills are measured on the same episodes). With --seen-radius R the
+policy observes its `position` pulled back onto the circle of radius R whenever it is farther
+out (the direction kept, so "away" is unchanged): a diagnostic of whether the skill fails far
+from the start because it sees positions that its training rarely reached.
 """
 
 from __future__ import annotations
