@@ -33,6 +33,9 @@ class TrainSection:
     replay_size: int = option(1_000_000, "replay buffer capacity (transitions)", ge=1)
     log_interval: int = option(1000, "env steps between log lines and metrics.csv rows", ge=1)
     save_interval: int = option(0, "env steps between checkpoint saves; 0 = only at the end", ge=0)
+    keep_interval: int = option(
+        0, "env steps between saves kept as their own version (milestones); 0 = none", ge=0
+    )
     save_replay: bool = option(
         True, "save the replay buffer with each checkpoint (run folder/replay.safetensors)"
     )

@@ -7,8 +7,10 @@ import sys
 import time
 
 import pytest
+import torch
 
 from skilltransfer.cli import main
+from skilltransfer.errors import UserError
 from skilltransfer.registry import Registry
 from skilltransfer.replay_buffer import header_metadata
 
@@ -108,3 +110,24 @@ def test_resume_names_its_run_folder_after_the_resumed_task(workdir):
     folders = sorted(p.name for p in (workdir / "runs").iterdir())
     assert len(folders) == 2 and all(f.endswith("_pretrain_multigoal_single") for f in folders)
     assert Registry("checkpoints").resolve("multigoal_single").metadata["env_steps"] == 150
+
+
+def test_kept_saves_stay_as_milestones_and_the_run_goes_on_in_new_versions(workdir, capfd):
+    """train.keep_interval: the save at each multiple stays as it is (never replaced, resumed
+    only into a new version); the run's later saves go to the next version."""
+    args = [a for a in ARGS if not a.startswith("steps=")]
+    assert main(["pretrain", *args, "steps=400", "train.keep_interval=200", "name=m"]) == 0
+    registry = Registry("checkpoints")
+    kept, last = registry.resolve("m@v1").metadata, registry.resolve("m@v2").metadata
+    assert (kept["env_steps"], kept["kept"], kept["complete"]) == (200, True, False)
+    assert (last["env_steps"], last["complete"], last["resumed_from"]) == (400, True, "m@v1")
+    assert "kept m@v1 at step 200; going on as a new version" in capfd.readouterr().err
+    assert [c.ref for c in registry.list()] == ["m@v1", "m@v2"]
+
+    with pytest.raises(UserError, match="m@v1 is a finished or kept checkpoint"):
+        registry.save("m", {"x": torch.zeros(1)}, kept, version=1)
+    # resuming the milestone writes a new version; the milestone keeps its step count
+    assert main(["pretrain", "resume=m@v1", "steps=300", "hydra.run.dir=again"]) == 0
+    again = registry.resolve("m@v3").metadata
+    assert (again["env_steps"], again["resumed_from"]) == (300, "m@v1")
+    assert registry.resolve("m@v1").metadata["env_steps"] == 200

@@ -37,6 +37,9 @@ from skilltransfer.safefile import fsync_dir, sha256, write_new_file
 #: with the old folder moved aside and the new one not yet in place). None in normal use.
 _fault_hook: Callable[[str, Path], None] | None = None
 
+#: Metadata key of a periodic save its run kept as a milestone (`train.keep_interval`).
+KEPT = "kept"
+
 
 def commit_new(
     index: Index, internal: Internal, name: str, staging: Path, base: dict[str, Any]
@@ -168,13 +171,18 @@ class VersionGone(UserError):
     """The version a save would replace is no longer in the index (removed meanwhile)."""
 
 
+def is_final(metadata: dict) -> bool:
+    """Never rewritten: a finished run's checkpoint, or a save its run kept as a milestone."""
+    return metadata.get("complete") is True or metadata.get(KEPT) is True
+
+
 def _replaceable(index: Index, conn: sqlite3.Connection, name: str, version: int) -> Row:
     row = index.fetch(conn, name, version)
     if row is None:
         raise VersionGone(f"{name}@v{version} was removed from the registry")
-    if row.metadata().get("complete") is True:
+    if is_final(row.metadata()):
         raise UserError(
-            f"{name}@v{version} is a finished checkpoint and is never rewritten; "
+            f"{name}@v{version} is a finished or kept checkpoint and is never rewritten; "
             "save a new version instead"
         )
     return row

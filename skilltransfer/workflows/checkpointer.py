@@ -1,6 +1,7 @@
 """A run's saves: its agent's state into the registry as NAME@vN (the version it claimed, so no
 other run writes it), the replay buffer beside the run when asked, and a resume's buffer read
-back from there.
+back from there. A kept save (`train.keep_interval`) stays as it is: the run goes on in a new
+version that records it as `resumed_from`, so a long run leaves its milestones behind.
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ from pathlib import Path
 
 from skilltransfer.acting import COMPOSITE_Q
 from skilltransfer.registry import Checkpoint
-from skilltransfer.registry.commits import VersionGone
+from skilltransfer.registry.commits import KEPT, VersionGone
 from skilltransfer.replay_buffer import REPLAY_FILE
 from skilltransfer.safefile import UnsafeFile
 from skilltransfer.workflows.run_folder import write_json
@@ -30,7 +31,7 @@ class Checkpointer:
         self.composite_q = run.composite_q
         self.eval_history = run.eval_history  # the evaluator's rows, appended as they come
 
-    def save(self, env_steps: int, episodes: int, final: bool) -> Checkpoint:
+    def save(self, env_steps: int, episodes: int, final: bool, keep: bool = False) -> Checkpoint:
         tensors, extra = self.agent.state()
         metadata = {
             "task": self.cfg.task,
@@ -51,6 +52,8 @@ class Checkpointer:
             metadata["resumed_from"] = self.resumed_from
         if self.composite_q is not None:  # its Q is a composite's rule over parts' networks
             metadata[COMPOSITE_Q] = self.composite_q
+        if keep and not final:
+            metadata[KEPT] = True
         try:
             checkpoint = self.registry.save(self.name, tensors, metadata, version=self.version)
         except VersionGone as gone:  # removed under this run: keep its work in a new version
@@ -65,6 +68,10 @@ class Checkpointer:
         if final:
             self.run_info.update(checkpoint=checkpoint.ref, eval_returns=self.eval_history)
             write_json(self.run_dir / "run.json", self.run_info)
+        elif keep:
+            self.release()  # never written again: the next save starts a new version
+            self.version, self.resumed_from = None, checkpoint.ref
+            self.log.write(f"kept {checkpoint.ref} at step {env_steps}; going on as a new version")
         else:
             self.log.write(f"saved {checkpoint.ref} at step {env_steps}")
         return checkpoint

@@ -2,7 +2,7 @@
 
 A resume continues the saved run (weights, optimiser moments, RNG, env-step and update
 counts, evaluation history) with its own config. An unfinished checkpoint of this registry is
-continued in its own version; a finished one (given more steps) or one from outside this
+continued in its own version; a finished or kept one (given more steps) or one from outside this
 registry continues into a new version that records where it came from (`resumed_from`), so
 nothing saved is ever written over. Other keys may only repeat the checkpoint's values. The
 replay buffer saved beside the checkpoint (`train.save_replay`, in the run folder the
@@ -28,6 +28,7 @@ from skilltransfer.config import load_config, saved_config
 from skilltransfer.envs import catalog
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry
+from skilltransfer.registry.commits import is_final
 from skilltransfer.workflows.arguments import override_key, override_keys, split_from
 from skilltransfer.workflows.compose import refuse_composite
 from skilltransfer.workflows.launch import multirun
@@ -173,7 +174,7 @@ def resume(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, Initialis
         ALL_PARTS,
         checkpoint,
         reference=registry.reference_for(checkpoint),
-        in_place=registry.is_indexed(checkpoint) and not finished,
+        in_place=registry.is_indexed(checkpoint) and not is_final(meta),
         notes=(resumed_settings_line(cfg, stored, checkpoint.ref),),
         composite_q=record,
     )

@@ -114,6 +114,7 @@ class Trainer:
         self.total_steps = int(cfg.steps)
         self.min_replay, self.updates_per_step = cfg.train.min_replay, cfg.train.updates_per_step
         self.log_interval, self.save_interval = cfg.train.log_interval, cfg.train.save_interval
+        self.keep_interval = cfg.train.keep_interval
         self.eval_interval, self.video_interval = cfg.eval.interval, cfg.video.interval
         self.batch_size = cfg.agent.batch_size
         if resume and init is not None:
@@ -239,9 +240,10 @@ class Trainer:
             began = time.perf_counter()
             self.evaluator.record_video(steps)
             self.window.eval_s += time.perf_counter() - began  # not training time either
-        if self.save_interval and steps % self.save_interval == 0 and steps < total:
+        keep = bool(self.keep_interval) and steps % self.keep_interval == 0
+        if (keep or self.save_interval and steps % self.save_interval == 0) and steps < total:
             self.close_window()  # never save weights that produced a NaN
-            self.save(final=False)
+            self.save(final=False, keep=keep)
 
     def _begin_train_episode(self) -> RolloutLogger | None:
         """The logger if this training episode is one to log (it has begun), else None."""
@@ -260,8 +262,8 @@ class Trainer:
     def close_window(self) -> None:
         self.window.close(self.env_steps, self.episodes)
 
-    def save(self, final: bool) -> Checkpoint:
-        return self.checkpointer.save(self.env_steps, self.episodes, final)
+    def save(self, final: bool, keep: bool = False) -> Checkpoint:
+        return self.checkpointer.save(self.env_steps, self.episodes, final, keep)
 
     def close(self) -> None:
         self.checkpointer.release()
