@@ -16,7 +16,7 @@ world-frame observations, so the suite's quadruped tasks are not in family "quad
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import dm_env
@@ -35,6 +35,9 @@ class TaskInfo:
     family: str
     description: str
     build: Callable[[int], dm_env.Environment]
+    # observation keys of world-frame x-y vectors about the start, on tasks whose reward and
+    # dynamics are the same under any rotation about it (train.augment_rotation rotates them)
+    xy_fields: tuple[str, ...] = ()
 
 
 def _multigoal(paying_goals):
@@ -149,6 +152,9 @@ def _custom_tasks() -> list[TaskInfo]:
     ]
 
 
+QUADRUPED_XY = ("position", "heading")  # the family's world-frame observations
+
+
 def _quadruped_tasks() -> list[TaskInfo]:
     """The quadruped family of tasks/quadruped.py: broad tasks, the composition pair, goals."""
     from skilltransfer.tasks import quadruped
@@ -159,18 +165,21 @@ def _quadruped_tasks() -> list[TaskInfo]:
             "quadruped",
             "broad: run in any direction, r = upright * (1 + min(|v_xy|/5, 1)) / 2",
             _custom(quadruped.run_any),
+            xy_fields=QUADRUPED_XY,
         ),
         TaskInfo(
             "quadruped_walk_away",
             "quadruped",
             "broad: walk away from the start, r = upright * (1 + clip(v_away/0.5, -1, 1)) / 2",
             _custom(quadruped.walk_away),
+            xy_fields=QUADRUPED_XY,
         ),
         TaskInfo(
             "quadruped_trot_away",
             "quadruped",
             "broad: walk_away paying on to 1 m/s, r = upright * (1 + clip(v_away/0.5, -1, 2)) / 3",
             _custom(quadruped.trot_away),
+            xy_fields=QUADRUPED_XY,
         ),
         TaskInfo(
             "quadruped_walk_x",
@@ -372,6 +381,16 @@ class ObservationFlattener:
         index = self.keys.index(key)
         start = sum(self.sizes[:index])
         return np.asarray(flat)[..., start : start + self.sizes[index]]
+
+    def columns(self, keys: Sequence[str]) -> list[int]:
+        """The first column of each named 2-vector field (skilltransfer.augment rotates them)."""
+        out = []
+        for key in keys:
+            if key not in self.keys or self.sizes[self.keys.index(key)] != 2:
+                raise ValueError(f"{key!r} is not a 2-vector field of {self.keys}")
+            index = self.keys.index(key)
+            out.append(sum(self.sizes[:index]))
+        return out
 
     def describe(self) -> list[dict]:
         """The order and shapes, for checkpoints and rollout metadata."""

@@ -39,6 +39,11 @@ class TrainSection:
     save_replay: bool = option(
         True, "save the replay buffer with each checkpoint (run folder/replay.safetensors)"
     )
+    augment_rotation: bool = option(
+        False,
+        "rotate each sampled transition's world-frame x-y observations by a random angle about "
+        "the start (tasks whose reward is the same in every direction: skilltransfer.augment)",
+    )
 
 
 @dataclass

@@ -6,7 +6,7 @@ import is still knowledge of the module it names. From the bottom up:
 
     base         errors, options, provenance, platform, version, jsontext, safefile
     building     agent/, envs (+ tasks/), registry/, rollouts/, report/,
-                 replay_buffer, episodes, runlog, diagnostics
+                 replay_buffer, augment, episodes, runlog, diagnostics
     settings     task_table, family_defaults, schema, config
     checkpoints  checkpoint_checks (what a checkpoint must hold), acting (a checkpoint's agent)
     commands     workflows/ (pretrain, finetune, evaluate, compare, compose), commands/
@@ -62,6 +62,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "skilltransfer.rollouts",
             "skilltransfer.report",
             "skilltransfer.replay_buffer",
+            "skilltransfer.augment",
             "skilltransfer.episodes",
             "skilltransfer.runlog",
             "skilltransfer.diagnostics",

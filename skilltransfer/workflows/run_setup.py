@@ -24,7 +24,7 @@ from skilltransfer.agent import make_agent, resolve_impl
 from skilltransfer.agent.composite_q import composite_impl
 from skilltransfer.checkpoint_checks import load_checked_state
 from skilltransfer.config import to_typed
-from skilltransfer.envs import ObservationFlattener, make_env, task_info
+from skilltransfer.envs import ObservationFlattener, catalog, make_env, task_info
 from skilltransfer.errors import UserError
 from skilltransfer.provenance import provenance
 from skilltransfer.registry import Checkpoint, Registry
@@ -66,8 +66,16 @@ class Initialisation:
 def preflight(cfg: Any, name: str, version: int | None = None) -> None:
     """What a run needs only at its end or along the way, checked before its first step: the
     name, a writable registry with room for NAME (and NAME/vN, a version it continues), and
-    the optional packages it asks for. (Seeds and finite values are config ranges, refused
-    when the config is composed.)"""
+    the optional packages it asks for, and, for `train.augment_rotation`, a task with the
+    symmetry it needs. (Seeds and finite values are config ranges, refused when the config
+    is composed.)"""
+    if cfg.train.augment_rotation and not task_info(cfg.task).xy_fields:
+        symmetric = sorted(t.name for t in catalog().values() if t.xy_fields)
+        raise UserError(
+            f"train.augment_rotation=true needs a task whose reward is the same in every "
+            f"direction about the start, and {cfg.task} is not one; such tasks: "
+            f"{', '.join(symmetric)}"
+        )
     Registry(getattr(cfg, "registry", None)).check_can_save(name, version)
     if getattr(cfg, "tensorboard", False):
         require_tensorboard()

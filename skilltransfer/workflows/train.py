@@ -20,7 +20,9 @@ import torch
 from omegaconf import DictConfig
 
 from skilltransfer.agent.recentre import bellman_shift, shift_q_
+from skilltransfer.augment import PlanarRotation
 from skilltransfer.config import save_config
+from skilltransfer.envs import task_info
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry
 from skilltransfer.rollouts import RolloutLogger
@@ -119,6 +121,11 @@ class Trainer:
         self.batch_size = cfg.agent.batch_size
         if resume and init is not None:
             self.checkpointer.restore_replay(init.checkpoint)
+        self.augment = (
+            PlanarRotation(self.flatten.columns(task_info(cfg.task).xy_fields))
+            if cfg.train.augment_rotation
+            else None
+        )
         for row in self.evaluator.history:  # a resumed run's eval.csv holds the whole curve
             self.log.evals.write(row)
         # the current log window: losses stay on the device until the window closes
@@ -214,6 +221,8 @@ class Trainer:
         pending = self.window.pending
         for _ in range(self.updates_per_step):
             batch = self.buffer.sample(self.batch_size)
+            if self.augment is not None:
+                batch = self.augment(batch, self.buffer.generator)
             pending.append(self.agent.update(batch))
 
     def recentre_q(self) -> None:
