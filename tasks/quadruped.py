@@ -149,10 +149,16 @@ class _QuadrupedTask(quadruped.Move):
 
     def __init__(self, random: int | None = None) -> None:
         super().__init__(desired_speed=RUN_SPEED, random=random)
+        # a measurement may fix the next starts' heading (radians); drawn all the same, so the
+        # random stream stays the same (benchmarks/travel_headings.py)
+        self.start_yaw: float | None = None
 
     def initialize_episode(self, physics: Physics) -> None:
-        """Upright at the origin, heading uniform in [-pi, pi), just above the floor."""
+        """Upright at the origin, heading uniform in [-pi, pi) (or `start_yaw`), just above the
+        floor."""
         yaw = self.random.uniform(-np.pi, np.pi)
+        if self.start_yaw is not None:
+            yaw = self.start_yaw
         orientation = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])  # about z
         quadruped._find_non_contacting_height(physics, orientation)
         # Skip `Move.initialize_episode`, which would draw a random orientation instead.

@@ -35,3 +35,38 @@ def test_one_direction_or_too_short_fails_it():
     assert one_way["ends_per_quadrant"] == [8, 0, 0, 0]
     short = travel.travel(summary([[3.0, 1.0], [-1.0, 3.0], [-3.0, -1.0], [1.0, -3.0]] * 2))
     assert short["ends_per_quadrant"] == [2, 2, 2, 2] and not short["criterion_met"]
+
+
+HEADINGS_SPEC = importlib.util.spec_from_file_location(
+    "travel_headings",
+    Path(__file__).resolve().parent.parent / "benchmarks" / "travel_headings.py",
+)
+travel_headings = importlib.util.module_from_spec(HEADINGS_SPEC)
+HEADINGS_SPEC.loader.exec_module(travel_headings)
+
+
+def test_start_yaw_fixes_the_heading_and_keeps_the_random_stream():
+    import math
+
+    from skilltransfer.envs import make_env
+
+    fixed, free = make_env("quadruped_walk_away", seed=5), make_env("quadruped_walk_away", seed=5)
+    fixed.unwrapped.task.start_yaw = math.pi / 2
+    heading = fixed.reset().observation["heading"]
+    assert heading == pytest.approx([0.0, 1.0], abs=1e-9)
+    free.reset()
+    fixed.unwrapped.task.start_yaw = None  # the next starts are the free env's
+    assert fixed.reset().observation["heading"] == pytest.approx(
+        free.reset().observation["heading"], abs=1e-12
+    )
+
+
+def test_headings_run_spreads_the_starts_and_feeds_travel():
+    shipped = str(Path(__file__).resolve().parent.parent / "checkpoints")
+    summary = travel_headings.run("quadruped-walk-away", shipped, 4, seed=0, max_steps=20)
+    assert summary["start_headings_deg"] == [0.0, 90.0, 180.0, 270.0]
+    assert len(summary["final_positions"]) == 4 and len(summary["returns"]) == 4
+    row = travel.travel(summary)
+    assert row["episodes"] == 4
+    by_quadrant = travel_headings.by_start_quadrant(summary)
+    assert by_quadrant == pytest.approx(summary["displacements"])  # one start per quadrant
