@@ -9,6 +9,7 @@ import pytest
 from skilltransfer.cli import main
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Registry
+from skilltransfer.registry.folder import is_final
 from skilltransfer.workflows.skill_agent import SKILL_KEYS
 
 SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints"
@@ -19,6 +20,11 @@ SKILLS = {
     "quadruped-run-any": ("v1", "quadruped_run_any", "quadruped_goal_wall"),
     # v2: 120k steps (v1, not shipped) continued to 240k with `pretrain resume=`
     "quadruped-walk-away": ("v2", "quadruped_walk_away", "quadruped_goal_wall"),
+    # walk-away v2 fine-tuned 600k steps on trot_away (far, but toward few world directions)
+    "quadruped-trot-away": ("v1", "quadruped_trot_away", "quadruped_goal_wall"),
+    # trot-away v1 fine-tuned with train.augment_rotation: its +50k milestone (a kept save),
+    # the travel criterion's skill (docs/results/quadruped_travel/)
+    "quadruped-trot-any": ("v2", "quadruped_trot_away", "quadruped_goal_hallway"),
 }
 
 
@@ -30,7 +36,7 @@ def test_a_shipped_skill_finetunes_by_path_with_its_own_agent(name, workdir, cap
     version, trained_on, target = SKILLS[name]
     folder = SHIPPED / name / version
     meta = json.loads((folder / "metadata.json").read_text())
-    assert meta["task"] == trained_on and meta["complete"] is True
+    assert meta["task"] == trained_on and is_final(meta)
     argv = ["finetune", "--from", str(folder), f"task={target}", "hydra.run.dir=ft"]
     assert main([*argv, *TINY, "rollouts.eval=false"]) == 0
     child = Registry().resolve(target)  # the workdir's own registry: the shipped one untouched
@@ -129,7 +135,7 @@ def test_unfinished_or_tampered_folders_are_not_adopted_and_say_why(workdir, dam
     if damage == "unfinished":
         meta = json.loads((folder / "metadata.json").read_text())
         (folder / "metadata.json").write_text(json.dumps({**meta, "complete": False}))
-        why = "does not mark it complete"
+        why = "marks it neither complete nor kept"
     else:
         with open(folder / "weights.safetensors", "r+b") as weights:
             weights.seek(1000)

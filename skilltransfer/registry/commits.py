@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from skilltransfer.errors import UserError
-from skilltransfer.registry.folder import METADATA_FILE, dump_json, stamp
+from skilltransfer.registry.folder import METADATA_FILE, dump_json, is_final, stamp
 from skilltransfer.registry.housekeeping import (
     Internal,
     delete,
@@ -36,9 +36,6 @@ from skilltransfer.safefile import fsync_dir, sha256, write_new_file
 #: (new version's folder in place, lock held, index not committed) and "swapping" (a replace
 #: with the old folder moved aside and the new one not yet in place). None in normal use.
 _fault_hook: Callable[[str, Path], None] | None = None
-
-#: Metadata key of a periodic save its run kept as a milestone (`train.keep_interval`).
-KEPT = "kept"
 
 
 def commit_new(
@@ -169,11 +166,6 @@ def adopt_folders(
 
 class VersionGone(UserError):
     """The version a save would replace is no longer in the index (removed meanwhile)."""
-
-
-def is_final(metadata: dict) -> bool:
-    """Never rewritten: a finished run's checkpoint, or a save its run kept as a milestone."""
-    return metadata.get("complete") is True or metadata.get(KEPT) is True
 
 
 def _replaceable(index: Index, conn: sqlite3.Connection, name: str, version: int) -> Row:

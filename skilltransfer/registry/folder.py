@@ -28,6 +28,15 @@ from skilltransfer.safefile import (
 if TYPE_CHECKING:  # torch is imported lazily so that listing checkpoints stays fast
     import torch
 
+#: Metadata key of a periodic save its run kept as a milestone (`train.keep_interval`).
+KEPT = "kept"
+
+
+def is_final(metadata: Mapping[str, Any]) -> bool:
+    """Never rewritten: a finished run's checkpoint, or a save its run kept as a milestone."""
+    return metadata.get("complete") is True or metadata.get(KEPT) is True
+
+
 WEIGHTS_FILE = "weights.safetensors"
 METADATA_FILE = "metadata.json"
 # Far above any SQL network (a few MB) and far below what would exhaust a machine's memory.

@@ -27,6 +27,7 @@ from skilltransfer.errors import UserError
 from skilltransfer.registry.folder import (
     METADATA_FILE,
     check_folder,
+    is_final,
     metadata_sha256,
     read_metadata,
 )
@@ -197,14 +198,17 @@ def folder_row(name: str, version: int, folder: Path) -> Row:
 
 
 def adoptable_row(name: str, version: int, folder: Path) -> Row:
-    """The row of a folder the registry may index by itself, without `reindex`: finished and
-    verified against the digests in its own metadata.json. UnsafeFile saying why not.
+    """The row of a folder the registry may index by itself, without `reindex`: finished (or a
+    kept milestone) and verified against the digests in its own metadata.json. UnsafeFile
+    saying why not.
 
     An unfinished folder may be what a killed save left; only `reindex`, asked for, takes it.
     """
     row = folder_row(name, version, folder)
-    if row.metadata().get("complete") is not True:
-        raise UnsafeFile(f"its {METADATA_FILE} does not mark it complete (an unfinished save)")
+    if not is_final(row.metadata()):
+        raise UnsafeFile(
+            f"its {METADATA_FILE} marks it neither complete nor kept (an unfinished save)"
+        )
     problems, _ = check_folder(folder, row.metadata_sha256, keep_weights=False)
     if problems:
         raise UnsafeFile("it fails verification: " + "; ".join(problems))

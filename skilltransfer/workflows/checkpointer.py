@@ -10,7 +10,8 @@ from pathlib import Path
 
 from skilltransfer.acting import COMPOSITE_Q
 from skilltransfer.registry import Checkpoint
-from skilltransfer.registry.commits import KEPT, VersionGone
+from skilltransfer.registry.commits import VersionGone
+from skilltransfer.registry.folder import KEPT
 from skilltransfer.replay_buffer import REPLAY_FILE
 from skilltransfer.safefile import UnsafeFile
 from skilltransfer.workflows.run_folder import write_json

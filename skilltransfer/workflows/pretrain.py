@@ -28,7 +28,7 @@ from skilltransfer.config import load_config, saved_config
 from skilltransfer.envs import catalog
 from skilltransfer.errors import UserError
 from skilltransfer.registry import Checkpoint, Registry
-from skilltransfer.registry.commits import is_final
+from skilltransfer.registry.folder import is_final
 from skilltransfer.workflows.arguments import override_key, override_keys, split_from
 from skilltransfer.workflows.compose import refuse_composite
 from skilltransfer.workflows.launch import multirun
