@@ -1,7 +1,7 @@
 """How far a quadruped skill travels from evenly spread start headings (issue 24, travel).
 
     python benchmarks/travel_headings.py REF [--registry DIR] [--headings 24] [--offset 0]
-        [--seed 300] [--out summary.json]
+        [--seed 300] [--out summary.json] [--figure paths.png]
 
 A skill that walks wherever it faces ends in the directions its start headings point to, so on
 20 random starts its ends per quadrant follow how those 20 headings fell (environment seed
@@ -9,8 +9,9 @@ A skill that walks wherever it faces ends in the directions its start headings p
 degrees (the task's `start_yaw`; everything else as `skilltransfer evaluate seed=SEED
 deterministic=true`), so every direction is asked for equally. It writes evaluate's summary
 fields (`returns`, `final_positions`, `displacements`, `path_lengths`, which
-benchmarks/travel.py reads) plus `start_headings_deg`, and prints, per quadrant of start
-headings, the mean distance travelled.
+benchmarks/travel.py reads) plus `start_headings_deg` and each episode's torso path (every 10th
+step), prints, per quadrant of start headings, the mean distance travelled, and with `--figure`
+draws the paths.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ import numpy as np
 import skilltransfer
 from skilltransfer.envs import make_env
 
+PATH_EVERY = 10  # steps between the recorded points of a path (0.2 s)
+
 
 def run(
     ref: str,
@@ -38,7 +41,7 @@ def run(
     policy = skilltransfer.load_policy(ref, registry, seed=seed)
     env = make_env(policy.task, seed=seed)
     task, physics = env.unwrapped.task, env.unwrapped.physics
-    returns, ends, distances, lengths, starts = [], [], [], [], []
+    returns, ends, distances, lengths, starts, paths = [], [], [], [], [], []
     for k in range(headings):
         starts.append(offset_deg + 360.0 * k / headings)
         task.start_yaw = math.radians(starts[-1])
@@ -53,6 +56,7 @@ def run(
         ends.append(xy[-1].round(3).tolist())
         distances.append(float(np.linalg.norm(xy[-1] - xy[0])))
         lengths.append(float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()))
+        paths.append(xy[::PATH_EVERY].round(2).tolist())
         print(f"heading {starts[-1]:5.1f} deg: {distances[-1]:.2f} m, return {total:.0f}")
     return {
         "checkpoint": ref,
@@ -65,6 +69,7 @@ def run(
         "final_positions": ends,
         "displacements": distances,
         "path_lengths": lengths,
+        "paths": paths,
         "displacement_mean": float(np.mean(distances)),
     }
 
@@ -76,6 +81,31 @@ def by_start_quadrant(summary: dict) -> list[float]:
     return [float(distances[quadrant == q].mean()) for q in range(4)]
 
 
+def draw(summary: dict, path: Path) -> None:
+    """The paths from the start, coloured by start heading, with 8 m marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 6))
+    colours = plt.get_cmap("hsv")
+    for heading, xy in zip(summary["start_headings_deg"], summary["paths"], strict=True):
+        xy = np.asarray(xy)
+        ax.plot(xy[:, 0], xy[:, 1], color=colours(heading / 360), lw=1)
+        ax.plot(*xy[-1], "o", color=colours(heading / 360), ms=3)
+    ax.add_patch(plt.Circle((0, 0), 8.0, fill=False, ls="--", color="grey"))
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(
+        f"{summary['checkpoint']}: {summary['episodes']} starts, colour = start heading\n"
+        f"mean {summary['displacement_mean']:.1f} m from the start after 20 s (dashed: 8 m)"
+    )
+    fig.savefig(path, dpi=100, bbox_inches="tight")
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("ref")
@@ -85,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=300)
     parser.add_argument("--max-steps", type=int, help="cut each episode short (tests)")
     parser.add_argument("--out", type=Path)
+    parser.add_argument("--figure", type=Path, help="draw the paths into this PNG")
     args = parser.parse_args(argv)
     if args.headings < 4 or args.headings % 4:
         parser.error("--headings must be a positive multiple of 4 (every quadrant alike)")
@@ -97,6 +128,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.out:
         args.out.write_text(json.dumps(summary, indent=1) + "\n")
+    if args.figure:
+        draw(summary, args.figure)
     return 0
 
 

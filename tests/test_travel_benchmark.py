@@ -61,7 +61,7 @@ def test_start_yaw_fixes_the_heading_and_keeps_the_random_stream():
     )
 
 
-def test_headings_run_spreads_the_starts_and_feeds_travel():
+def test_headings_run_spreads_the_starts_and_feeds_travel(tmp_path):
     shipped = str(Path(__file__).resolve().parent.parent / "checkpoints")
     summary = travel_headings.run("quadruped-walk-away", shipped, 4, seed=0, max_steps=20)
     assert summary["start_headings_deg"] == [0.0, 90.0, 180.0, 270.0]
@@ -70,3 +70,7 @@ def test_headings_run_spreads_the_starts_and_feeds_travel():
     assert row["episodes"] == 4
     by_quadrant = travel_headings.by_start_quadrant(summary)
     assert by_quadrant == pytest.approx(summary["displacements"])  # one start per quadrant
+    assert [len(p) for p in summary["paths"]] == [3] * 4  # steps 0, 10 and 20
+    assert summary["paths"][0][0] == pytest.approx([0.0, 0.0], abs=1e-6)
+    travel_headings.draw(summary, tmp_path / "paths.png")
+    assert (tmp_path / "paths.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
