@@ -539,7 +539,7 @@ def test_rm_needs_a_version_and_refuses_parents(registry, outside, capsys):
 
 def test_a_finished_checkpoint_is_never_replaced(registry, outside):
     registry.save("run", {"w": torch.ones(2)}, {"complete": True})
-    with pytest.raises(UserError, match="finished checkpoint and is never rewritten"):
+    with pytest.raises(UserError, match="finished or kept checkpoint and is never rewritten"):
         registry.save("run", {"w": torch.zeros(2)}, {"complete": True}, version=1)
     tensors, _ = registry.load("run@v1")
     assert torch.all(tensors["w"] == 1)
