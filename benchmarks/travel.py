@@ -9,7 +9,9 @@ the spread of the end directions: the mean resultant length of the unit vectors 
 to each end (0: directions spread evenly around the circle, 1: all one way) and
 the count of ends per quadrant of the plane (+x+y, -x+y, -x-y, +x-y). The travel criterion of
 docs/results/quadruped_travel/plan.md is checked on each file: mean distance >= 8 m and every
-quadrant holding at least 2 ends.
+quadrant holding at least 2 ends. On the summaries of benchmarks/travel_headings.py (evenly
+spread start headings, `distance_by_start_quadrant`) it also checks the fifth plan's amended
+rule: mean >= 8 m, >= 3 ends per quadrant and >= 8 m from every quadrant of start headings.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import numpy as np
 
 CRITERION_M = 8.0
 MIN_PER_QUADRANT = 2
+SPREAD_MIN_PER_QUADRANT = 3  # the amended rule, on 24 evenly spread starts
 
 
 def travel(summary: dict) -> dict:
@@ -33,7 +36,7 @@ def travel(summary: dict) -> dict:
     resultant = float(np.hypot(np.cos(angles).mean(), np.sin(angles).mean()))
     quadrant = ((angles % (2 * np.pi)) // (np.pi / 2)).astype(int)
     per_quadrant = np.bincount(quadrant, minlength=4).tolist()
-    return {
+    row = {
         "episodes": len(distances),
         "return_mean": float(np.mean(summary["returns"])),
         "distance_mean": float(distances.mean()),
@@ -46,6 +49,13 @@ def travel(summary: dict) -> dict:
             distances.mean() >= CRITERION_M and min(per_quadrant) >= MIN_PER_QUADRANT
         ),
     }
+    if "distance_by_start_quadrant" in summary:
+        row["spread_rule_met"] = bool(
+            distances.mean() >= CRITERION_M
+            and min(per_quadrant) >= SPREAD_MIN_PER_QUADRANT
+            and min(summary["distance_by_start_quadrant"]) >= CRITERION_M
+        )
+    return row
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -63,6 +73,11 @@ def main(argv: list[str] | None = None) -> int:
             f"{row['return_mean']:.0f}; directions: resultant {row['direction_resultant']:.2f}, "
             f"per quadrant {row['ends_per_quadrant']}; criterion "
             f"{'met' if row['criterion_met'] else 'not met'}"
+            + (
+                f"; amended rule {'met' if row['spread_rule_met'] else 'not met'}"
+                if "spread_rule_met" in row
+                else ""
+            )
         )
     if args.out:
         args.out.write_text(json.dumps(results, indent=2) + "\n")

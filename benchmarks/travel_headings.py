@@ -25,39 +25,33 @@ from pathlib import Path
 import numpy as np
 
 import skilltransfer
-from skilltransfer.envs import make_env
+from skilltransfer.envs import ObservationFlattener, make_env
+from skilltransfer.episodes import run_episode
+from skilltransfer.tasks.positions import tracker
+from skilltransfer.workflows.evaluate import path_summary
 
 PATH_EVERY = 10  # steps between the recorded points of a path (0.2 s)
 
 
-def run(
-    ref: str,
-    registry: str | None,
-    headings: int,
-    seed: int,
-    max_steps: int | None = None,
-    offset_deg: float = 0.0,
-) -> dict:
+def run(ref: str, registry: str | None, headings: int, seed: int, offset_deg: float = 0.0) -> dict:
+    """Episode k from heading offset + k * 360 / headings: evaluate's loop and path summary."""
     policy = skilltransfer.load_policy(ref, registry, seed=seed)
     env = make_env(policy.task, seed=seed)
-    task, physics = env.unwrapped.task, env.unwrapped.physics
-    returns, ends, distances, lengths, starts, paths = [], [], [], [], [], []
-    for k in range(headings):
-        starts.append(offset_deg + 360.0 * k / headings)
-        task.start_yaw = math.radians(starts[-1])
-        timestep, total, steps = env.reset(), 0.0, 0
-        path = [physics.torso_xy()]
-        while not timestep.last() and (max_steps is None or steps < max_steps):
-            timestep = env.step(policy.act(timestep.observation, deterministic=True))
-            total, steps = total + float(timestep.reward), steps + 1
-            path.append(physics.torso_xy())
-        xy = np.asarray(path)
-        returns.append(total)
-        ends.append(xy[-1].round(3).tolist())
-        distances.append(float(np.linalg.norm(xy[-1] - xy[0])))
-        lengths.append(float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()))
-        paths.append(xy[::PATH_EVERY].round(2).tolist())
-        print(f"heading {starts[-1]:5.1f} deg: {distances[-1]:.2f} m, return {total:.0f}")
+    flatten, tracked = ObservationFlattener(env.observation_spec()), tracker("quadruped")
+    starts = [offset_deg + 360.0 * k / headings for k in range(headings)]
+    results = []
+    for start in starts:
+        env.unwrapped.task.start_yaw = math.radians(start)
+        results.append(
+            run_episode(
+                env,
+                flatten,
+                lambda o: policy.act(o, deterministic=True),
+                track=lambda: tracked.position(env),
+            )
+        )
+        print(f"heading {start:5.1f} deg: return {results[-1].return_:.0f}")
+    paths = [np.stack(r.positions) for r in results]
     return {
         "checkpoint": ref,
         "task": policy.task,
@@ -65,12 +59,9 @@ def run(
         "deterministic": True,
         "episodes": headings,
         "start_headings_deg": starts,
-        "returns": returns,
-        "final_positions": ends,
-        "displacements": distances,
-        "path_lengths": lengths,
-        "paths": paths,
-        "displacement_mean": float(np.mean(distances)),
+        "returns": [r.return_ for r in results],
+        **path_summary(tracked.body, paths),
+        "paths": [p[::PATH_EVERY].round(2).tolist() for p in paths],
     }
 
 
@@ -113,13 +104,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--headings", type=int, default=24)
     parser.add_argument("--offset", type=float, default=0.0, help="first start heading (deg)")
     parser.add_argument("--seed", type=int, default=300)
-    parser.add_argument("--max-steps", type=int, help="cut each episode short (tests)")
     parser.add_argument("--out", type=Path)
     parser.add_argument("--figure", type=Path, help="draw the paths into this PNG")
     args = parser.parse_args(argv)
     if args.headings < 4 or args.headings % 4:
         parser.error("--headings must be a positive multiple of 4 (every quadrant alike)")
-    summary = run(args.ref, args.registry, args.headings, args.seed, args.max_steps, args.offset)
+    summary = run(args.ref, args.registry, args.headings, args.seed, args.offset)
     summary["distance_by_start_quadrant"] = by_start_quadrant(summary)
     print(
         f"{args.ref}: {summary['displacement_mean']:.2f} m on average; by start quadrant "

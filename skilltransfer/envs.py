@@ -376,21 +376,24 @@ class ObservationFlattener:
         parts = [np.asarray(observation[k], dtype=np.float32).reshape(-1) for k in self.keys]
         return np.concatenate(parts) if parts else np.zeros(0, np.float32)
 
-    def field(self, flat: np.ndarray, key: str) -> np.ndarray:
-        """The part of a flat vector (or of a stack of them, last axis) that holds `key`."""
+    def span(self, key: str) -> tuple[int, int]:
+        """The columns [start, stop) of a flat vector that hold `key`."""
         index = self.keys.index(key)
         start = sum(self.sizes[:index])
-        return np.asarray(flat)[..., start : start + self.sizes[index]]
+        return start, start + self.sizes[index]
+
+    def field(self, flat: np.ndarray, key: str) -> np.ndarray:
+        """The part of a flat vector (or of a stack of them, last axis) that holds `key`."""
+        start, stop = self.span(key)
+        return np.asarray(flat)[..., start:stop]
 
     def columns(self, keys: Sequence[str]) -> list[int]:
         """The first column of each named 2-vector field (skilltransfer.augment rotates them)."""
-        out = []
-        for key in keys:
-            if key not in self.keys or self.sizes[self.keys.index(key)] != 2:
+        spans = [self.span(k) if k in self.keys else (0, 0) for k in keys]
+        for key, (start, stop) in zip(keys, spans, strict=True):
+            if stop - start != 2:
                 raise ValueError(f"{key!r} is not a 2-vector field of {self.keys}")
-            index = self.keys.index(key)
-            out.append(sum(self.sizes[:index]))
-        return out
+        return [start for start, _ in spans]
 
     def describe(self) -> list[dict]:
         """The order and shapes, for checkpoints and rollout metadata."""

@@ -122,6 +122,12 @@ def test_augmentation_on_a_task_without_the_symmetry_is_refused_in_one_line(work
     assert not (workdir / "checkpoints").exists()
 
 
+def test_compare_transfer_refuses_it_before_the_sweep(workdir, capsys):
+    code = main(["compare-transfer", "task=quadruped_goal_umaze", "train.augment_rotation=true"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code != 0 and len(err) == 1 and "quadruped_goal_umaze is not one" in err[0], err
+
+
 def test_a_short_augmented_run_trains_and_records_the_setting(workdir):
     args = [
         "pretrain",

@@ -11,7 +11,7 @@ from skilltransfer.cli import main
 from skilltransfer.envs import ObservationFlattener, make_env, task_info
 from skilltransfer.episodes import run_episode
 from skilltransfer.tasks.positions import tracker
-from skilltransfer.workflows.evaluate import _path_summary
+from skilltransfer.workflows.evaluate import path_summary
 
 SKILL = Path(__file__).resolve().parent.parent / "checkpoints" / "quadruped-run-any" / "v1"
 
@@ -24,7 +24,7 @@ def test_path_summary_measures_displacement_and_goal_distances():
     env = make_env("quadruped_goal_wall")
     # Toward the wall's edge and back a little: closest at (5, 3), which is 3.6 m from (7, 0).
     paths = _paths([(0, 0), (2, 2), (5, 3), (4, 3)], [(0, 0), (0, 0)])
-    summary = _path_summary("torso", paths, env.task.layout)
+    summary = path_summary("torso", paths, env.task.layout)
     assert summary["goal"] == [7.0, 0.0] and summary["path_body"] == "torso"
     assert summary["final_positions"] == [[4.0, 3.0], [0.0, 0.0]]
     np.testing.assert_allclose(summary["displacements"], [5.0, 0.0], atol=1e-6)
@@ -36,7 +36,7 @@ def test_path_summary_measures_displacement_and_goal_distances():
 
 
 def test_path_summary_has_no_goal_on_a_broad_task():
-    summary = _path_summary("torso", _paths([(1, 1), (4, 5)]))
+    summary = path_summary("torso", _paths([(1, 1), (4, 5)]))
     assert summary["displacements"] == pytest.approx([5.0])
     assert "goal" not in summary and "goal_distances_min" not in summary
 
@@ -71,7 +71,7 @@ def test_the_distance_travelled_is_the_physics_one(family):
 
     result = run_episode(env, flatten, policy, track=lambda: tracked.position(env))
     seen.append(np.array(where(env), dtype=float))
-    summary = _path_summary(body, [np.stack(result.positions)])
+    summary = path_summary(body, [np.stack(result.positions)])
     # offsets between a root joint and its body cancel in a displacement
     assert summary["displacements"][0] == pytest.approx(
         np.linalg.norm(seen[-1] - seen[0]), abs=1e-6

@@ -63,14 +63,25 @@ def test_start_yaw_fixes_the_heading_and_keeps_the_random_stream():
 
 def test_headings_run_spreads_the_starts_and_feeds_travel(tmp_path):
     shipped = str(Path(__file__).resolve().parent.parent / "checkpoints")
-    summary = travel_headings.run("quadruped-walk-away", shipped, 4, seed=0, max_steps=20)
+    summary = travel_headings.run("quadruped-walk-away", shipped, 4, seed=0)
     assert summary["start_headings_deg"] == [0.0, 90.0, 180.0, 270.0]
     assert len(summary["final_positions"]) == 4 and len(summary["returns"]) == 4
     row = travel.travel(summary)
     assert row["episodes"] == 4
     by_quadrant = travel_headings.by_start_quadrant(summary)
     assert by_quadrant == pytest.approx(summary["displacements"])  # one start per quadrant
-    assert [len(p) for p in summary["paths"]] == [3] * 4  # steps 0, 10 and 20
+    assert [len(p) for p in summary["paths"]] == [101] * 4  # every 10th of 1001 positions
     assert summary["paths"][0][0] == pytest.approx([0.0, 0.0], abs=1e-6)
     travel_headings.draw(summary, tmp_path / "paths.png")
     assert (tmp_path / "paths.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_amended_rule_asks_for_3_ends_per_quadrant_and_8_m_from_every_start_quadrant():
+    spread = [[9.0, 1.0], [-1.0, 9.0], [-9.0, -1.0], [1.0, -9.0]] * 3  # 3 ends per quadrant
+    met = travel.travel({**summary(spread), "distance_by_start_quadrant": [9.0] * 4})
+    assert met["spread_rule_met"] and met["criterion_met"]
+    slow_side = travel.travel({**summary(spread), "distance_by_start_quadrant": [9, 9, 9, 7.9]})
+    assert not slow_side["spread_rule_met"]
+    two_each = travel.travel({**summary(spread[:8]), "distance_by_start_quadrant": [9.0] * 4})
+    assert two_each["criterion_met"] and not two_each["spread_rule_met"]
+    assert "spread_rule_met" not in travel.travel(summary(spread))  # random starts: old rule

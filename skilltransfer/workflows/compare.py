@@ -48,7 +48,7 @@ from skilltransfer.workflows import launch
 from skilltransfer.workflows.arguments import override_key, override_keys, split_from
 from skilltransfer.workflows.finetune import TRANSFER_PARTS, prepare, transfer_variant
 from skilltransfer.workflows.run_folder import check_run_folder
-from skilltransfer.workflows.run_setup import Initialisation
+from skilltransfer.workflows.run_setup import Initialisation, require_symmetry
 from skilltransfer.workflows.skill_agent import departed_settings
 from skilltransfer.workflows.train import Trainer, train
 
@@ -213,6 +213,7 @@ def main(argv: list[str]) -> int:
             "compare-transfer with scratch=false needs at least one --from REF "
             "(or --runs DIR ... to rebuild a report)"
         )
+    require_symmetry(cfg)  # every run's own check, once before the sweep
     if cfg.seeds < 1:
         raise UserError(f"seeds={cfg.seeds}: need at least one seed per arm")
     if cfg.seed + cfg.seeds > SEED_LIMIT:  # each run's seed must pass the run's own check

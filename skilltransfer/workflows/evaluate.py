@@ -167,7 +167,7 @@ def _summary(
     if tracked is not None:
         goal = getattr(getattr(env, "task", None), "layout", None)
         paths = [np.stack(r.positions) for r in results]
-        summary.update(_path_summary(tracked.body, paths, goal))
+        summary.update(path_summary(tracked.body, paths, goal))
     return summary
 
 
@@ -210,7 +210,7 @@ def _multigoal_summary(env, results) -> dict:
     return {"goal_counts": by_goal, "at_goal": sum(v for v in by_goal.values())}
 
 
-def _path_summary(body: str, paths: list[np.ndarray], goal=None) -> dict:
+def path_summary(body: str, paths: list[np.ndarray], goal=None) -> dict:
     """Where the tracked body went (m, from the physics: tasks/positions.py): each episode's end,
     distance from its start and path length and, on a goal task (`task.layout`), its distance
     to the goal at the end and at the closest."""

@@ -69,6 +69,14 @@ def preflight(cfg: Any, name: str, version: int | None = None) -> None:
     the optional packages it asks for, and, for `train.augment_rotation`, a task with the
     symmetry it needs. (Seeds and finite values are config ranges, refused when the config
     is composed.)"""
+    require_symmetry(cfg)
+    Registry(getattr(cfg, "registry", None)).check_can_save(name, version)
+    if getattr(cfg, "tensorboard", False):
+        require_tensorboard()
+
+
+def require_symmetry(cfg: Any) -> None:
+    """`train.augment_rotation` only where the task's reward has no preferred direction."""
     if cfg.train.augment_rotation and not task_info(cfg.task).xy_fields:
         symmetric = sorted(t.name for t in catalog().values() if t.xy_fields)
         raise UserError(
@@ -76,9 +84,6 @@ def preflight(cfg: Any, name: str, version: int | None = None) -> None:
             f"direction about the start, and {cfg.task} is not one; such tasks: "
             f"{', '.join(symmetric)}"
         )
-    Registry(getattr(cfg, "registry", None)).check_can_save(name, version)
-    if getattr(cfg, "tensorboard", False):
-        require_tensorboard()
 
 
 @dataclass
